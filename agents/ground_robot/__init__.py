@@ -1,0 +1,1 @@
+"""agents/ground_robot package."""

@@ -1,0 +1,1 @@
+"""agents/uav package."""
