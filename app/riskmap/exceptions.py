@@ -1,0 +1,46 @@
+"""Typed exceptions of ``app.riskmap``.
+
+Every input-validation error names the failing ``field`` (a dotted/indexed path such as
+``features[0].geometry.layer.upperLimit`` or ``cell_size_m``) and the ``reason``, so an API can
+return them as-is.
+"""
+
+from __future__ import annotations
+
+
+class RiskMapError(Exception):
+    """Base class of every error raised by ``app.riskmap``."""
+
+
+# geometry and layers (A2)
+class MapInputError(RiskMapError, ValueError):
+    """An input of the map (geometry, layer, zone, file content) is invalid.
+
+    Parameters
+    ----------
+    field : str
+        Path of the failing field, e.g. ``"features[3].geometry.coordinates"``.
+    reason : str
+        Human-readable reason.
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class InvalidGeometryError(MapInputError):
+    """A polygon is empty, self-intersecting, of the wrong type, or a bbox is degenerate."""
+
+
+class UnknownCRSError(MapInputError):
+    """A coordinate reference system is not known to PROJ."""
+
+
+class MapTooLargeError(MapInputError):
+    """The requested map exceeds the maximum area or cell count passed in."""
+
+
+class LayerShapeError(MapInputError):
+    """A layer array does not have the map's shape, or holds values outside its range."""
