@@ -44,3 +44,44 @@ class MapTooLargeError(MapInputError):
 
 class LayerShapeError(MapInputError):
     """A layer array does not have the map's shape, or holds values outside its range."""
+
+
+# physics (A1)
+class PhysicsInputError(RiskMapError, ValueError):
+    """An input of the risk assessment (aircraft, mission, parameters, layers) is invalid.
+
+    Parameters
+    ----------
+    field : str
+        Name of the failing field, e.g. ``"mass_kg"`` or ``"layers.sheltering"``.
+    reason : str
+        Human-readable reason.
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class InvalidAircraft(PhysicsInputError):
+    """A user-defined aircraft has a missing, non-finite or out-of-range field."""
+
+
+class UnknownAircraft(PhysicsInputError, KeyError):
+    """No aircraft of the catalogue (Table 3.2) has the requested id."""
+
+    def __str__(self) -> str:
+        return f"{self.field}: {self.reason}"
+
+
+class InvalidMission(PhysicsInputError):
+    """A mission profile (altitude, wind, required coverage) is invalid."""
+
+
+class InvalidRiskParams(PhysicsInputError):
+    """A risk-assessment parameter (person size, alpha/beta, sample count, kernel size) is invalid."""
+
+
+class InvalidLayers(PhysicsInputError):
+    """The layers handed to the assessment have mismatched shapes or out-of-range values."""
