@@ -70,12 +70,12 @@ def _risk_m(
     gy0 = (ay - oy) / cell
     gx1 = (bx - ox) / cell
     gy1 = (by - oy) / cell
-    j = int(math.floor(gx0))
-    i = int(math.floor(gy0))
+    j = math.floor(gx0)
+    i = math.floor(gy0)
     if i < 0 or j < 0 or i >= nrow or j >= ncol:
         return math.inf
-    j_end = int(math.floor(gx1))
-    i_end = int(math.floor(gy1))
+    j_end = math.floor(gx1)
+    i_end = math.floor(gy1)
     if i_end < 0 or j_end < 0 or i_end >= nrow or j_end >= ncol:
         return math.inf
     length_m = math.hypot(bx - ax, by - ay)

@@ -107,9 +107,11 @@ class TreePath:
 
 
 @njit(cache=True)
-def _cell_ok(risk: FloatArray, ox: float, oy: float, cell: float, x: float, y: float) -> bool:  # pragma: no cover
-    j = int(math.floor((x - ox) / cell))
-    i = int(math.floor((y - oy) / cell))
+def _cell_ok(
+    risk: FloatArray, ox: float, oy: float, cell: float, x: float, y: float
+) -> bool:  # pragma: no cover - compiled
+    j = math.floor((x - ox) / cell)
+    i = math.floor((y - oy) / cell)
     if i < 0 or j < 0 or i >= risk.shape[0] or j >= risk.shape[1]:
         return False
     return bool(math.isfinite(risk[i, j]))

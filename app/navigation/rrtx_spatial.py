@@ -24,8 +24,8 @@ def bucket_of(
     x: float, y: float, ox: float, oy: float, bucket_m: float, nbx: int, nby: int
 ) -> tuple[int, int]:  # pragma: no cover - compiled
     """Bucket column and row of a point, clamped into the grid."""
-    bx = int(math.floor((x - ox) / bucket_m))
-    by = int(math.floor((y - oy) / bucket_m))
+    bx = math.floor((x - ox) / bucket_m)
+    by = math.floor((y - oy) / bucket_m)
     bx = min(max(bx, 0), nbx - 1)
     by = min(max(by, 0), nby - 1)
     return bx, by
@@ -54,7 +54,7 @@ def near_nodes(
     node count).
     """
     bx, by = bucket_of(qx, qy, ox, oy, bucket_m, nbx, nby)
-    reach = int(math.ceil(radius_m / bucket_m))
+    reach = math.ceil(radius_m / bucket_m)
     r2 = radius_m * radius_m
     count = 0
     for cy in range(max(by - reach, 0), min(by + reach, nby - 1) + 1):
