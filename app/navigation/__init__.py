@@ -1,1 +1,77 @@
-"""app/navigation package."""
+"""Risk-aware path planning (Ch. 4): the planning contract, riskA*, post-optimisation, Borderland,
+Dubins smoothing, grid baselines and the planner registry. Pure: no I/O, no globals."""
+
+from app.navigation.baselines_grid import astar_length, rastar
+from app.navigation.contract import (
+    Planner,
+    PlanningProblem,
+    PlanResult,
+    RiskNormalisation,
+    RiskProfile,
+    cell_to_local_m,
+    check_endpoints,
+    failure_result,
+    local_m_to_cell,
+    polyline_pieces,
+    risk_cost_grid,
+    success_result,
+)
+from app.navigation.exceptions import (
+    GoalBlocked,
+    InvalidParameter,
+    NavigationError,
+    NoPathFound,
+    OutsideMap,
+    PlannerTimedOut,
+    PlanStatus,
+    StartBlocked,
+    UnknownPlanner,
+)
+from app.navigation.grid import (
+    EdgeWeights,
+    grid_search,
+    path_cost,
+    path_is_valid,
+    polyline_cost,
+    segment_cost,
+)
+from app.navigation.postopt import post_optimise
+from app.navigation.registry import ParamSpec, PlannerRegistry, default_registry
+from app.navigation.riskastar import riskastar
+
+__all__ = [
+    "EdgeWeights",
+    "GoalBlocked",
+    "InvalidParameter",
+    "NavigationError",
+    "NoPathFound",
+    "OutsideMap",
+    "ParamSpec",
+    "PlanResult",
+    "PlanStatus",
+    "Planner",
+    "PlannerRegistry",
+    "PlannerTimedOut",
+    "PlanningProblem",
+    "RiskNormalisation",
+    "RiskProfile",
+    "StartBlocked",
+    "UnknownPlanner",
+    "astar_length",
+    "cell_to_local_m",
+    "check_endpoints",
+    "default_registry",
+    "failure_result",
+    "grid_search",
+    "local_m_to_cell",
+    "path_cost",
+    "path_is_valid",
+    "polyline_cost",
+    "polyline_pieces",
+    "post_optimise",
+    "rastar",
+    "risk_cost_grid",
+    "riskastar",
+    "segment_cost",
+    "success_result",
+]
