@@ -1,0 +1,17 @@
+"""Typed errors of the ground-robot local planners."""
+
+from __future__ import annotations
+
+__all__ = ["EmptyPath", "InvalidProblem", "LocalPlannerError"]
+
+
+class LocalPlannerError(Exception):
+    """Base class of the local planners' expected failures."""
+
+
+class InvalidProblem(LocalPlannerError, ValueError):  # noqa: N818 (named as in CONVENTIONS §3)
+    """The inputs do not describe a valid local planning problem (shapes, NaNs)."""
+
+
+class EmptyPath(LocalPlannerError, ValueError):  # noqa: N818
+    """A local goal was asked on a global path with no point."""
