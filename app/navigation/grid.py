@@ -44,6 +44,8 @@ __all__ = [
     "SearchOutcome",
     "build_csgraph",
     "grid_search",
+    "parse_movingai_map",
+    "parse_movingai_scen",
     "path_cost",
     "path_is_valid",
     "polyline_cost",
@@ -84,59 +86,71 @@ class SearchOutcome:
 # ---------------------------------------------------------------------------------------------------------
 # compiled kernel: best-first search with an indexed binary heap (decrease-key), resumable in chunks
 # ---------------------------------------------------------------------------------------------------------
-@nb.njit(cache=True, inline="always")
-def _less(a: int, b: int, fkey: Any, rc: Any) -> bool:
-    fa = fkey[a]
-    fb = fkey[b]
-    return bool(fa < fb or (fa == fb and rc[a] < rc[b]))
-
-
 @nb.njit(cache=True)
-def _sift_up(heap: Any, pos: Any, fkey: Any, rc: Any, i: int) -> None:
-    node = heap[i]
+def _sift_up(hf: Any, ht: Any, hn: Any, pos: Any, i: int, f: float, t: float, node: int) -> None:
+    """Place (f, t, node) at heap slot i or above. Keys live in the heap arrays (cache-friendly)."""
     while i > 0:
         p = (i - 1) >> 1
-        q = heap[p]
-        if _less(node, q, fkey, rc):
-            heap[i] = q
+        pf = hf[p]
+        if f < pf or (f == pf and t < ht[p]):
+            hf[i] = pf
+            ht[i] = ht[p]
+            q = hn[p]
+            hn[i] = q
             pos[q] = i
             i = p
         else:
             break
-    heap[i] = node
+    hf[i] = f
+    ht[i] = t
+    hn[i] = node
     pos[node] = i
 
 
 @nb.njit(cache=True)
-def _sift_down(heap: Any, pos: Any, fkey: Any, rc: Any, i: int, size: int) -> None:
-    node = heap[i]
+def _sift_down(hf: Any, ht: Any, hn: Any, pos: Any, size: int) -> None:
+    """Re-insert the entry at slot ``size`` (the old last one) from the root downwards."""
+    f = hf[size]
+    t = ht[size]
+    node = hn[size]
+    i = 0
     while True:
         left = 2 * i + 1
         if left >= size:
             break
         best = left
+        bf = hf[left]
+        bt = ht[left]
         right = left + 1
-        if right < size and _less(heap[right], heap[left], fkey, rc):
-            best = right
-        b = heap[best]
-        if _less(b, node, fkey, rc):
-            heap[i] = b
-            pos[b] = i
+        if right < size:
+            rf = hf[right]
+            if rf < bf or (rf == bf and ht[right] < bt):
+                best = right
+                bf = rf
+                bt = ht[right]
+        if bf < f or (bf == f and bt < t):
+            hf[i] = bf
+            ht[i] = bt
+            q = hn[best]
+            hn[i] = q
+            pos[q] = i
             i = best
         else:
             break
-    heap[i] = node
+    hf[i] = f
+    ht[i] = t
+    hn[i] = node
     pos[node] = i
 
 
 @nb.njit(cache=True)
 def _heuristic(
-    n: int, goal: int, n_cols: int, rc: Any, alpha: float, beta: float, rcmin: float
+    n: int, goal: int, stride: int, rc: Any, alpha: float, beta: float, rcmin: float
 ) -> float:
     if n == goal:
         return 0.0
-    dr = float(n // n_cols - goal // n_cols)
-    dc = float(n % n_cols - goal % n_cols)
+    dr = float(n // stride - goal // stride)
+    dc = float(n % stride - goal % stride)
     D = math.sqrt(dr * dr + dc * dc)
     return float(alpha * (0.5 * (rc[n] + rc[goal]) + (D - 1.0) * rcmin) + beta * D)  # (4.9)
 
@@ -144,8 +158,7 @@ def _heuristic(
 @nb.njit(cache=True)
 def _search_kernel(
     rc: Any,
-    n_rows: int,
-    n_cols: int,
+    stride: int,
     goal: int,
     alpha: float,
     beta: float,
@@ -155,69 +168,66 @@ def _search_kernel(
     g: Any,
     parent: Any,
     flag: Any,
-    heap: Any,
+    hf: Any,
+    ht: Any,
+    hn: Any,
     pos: Any,
-    fkey: Any,
     size_arr: Any,
     max_expand: int,
 ) -> tuple[int, int]:
-    """Run up to ``max_expand`` expansions. State lives in the arrays (resumable). Returns (code, n)."""
+    """Run up to ``max_expand`` expansions on the padded grid (border cells forbidden, so no bounds
+    checks). State lives in the arrays, so the search resumes where it stopped. Returns (code, n)."""
     size = size_arr[0]
     expanded = 0
-    dr = (-1, 1, 0, 0, -1, -1, 1, 1)
-    dc = (0, 0, -1, 1, -1, 1, -1, 1)
     s2 = math.sqrt(2.0)
+    off = (-stride, stride, -1, 1, -stride - 1, -stride + 1, stride - 1, stride + 1)
+    # orthogonal cells a diagonal move must not cut: (row move, col move) offsets
+    ca = (0, 0, 0, 0, -stride, -stride, stride, stride)
+    cb = (0, 0, 0, 0, -1, 1, -1, 1)
     while size > 0:
         if expanded >= max_expand:
             size_arr[0] = size
             return 2, expanded
-        u = heap[0]
+        u = hn[0]
         size -= 1
         if size > 0:
-            heap[0] = heap[size]
-            pos[heap[0]] = 0
-            _sift_down(heap, pos, fkey, rc, 0, size)
-        flag[u] = 2  # closed
+            _sift_down(hf, ht, hn, pos, size)
+        flag[u] = 2  # closed (Alg. 1, l. 9)
         expanded += 1
         if u == goal:
             size_arr[0] = size
             return 0, expanded
-        ur = u // n_cols
-        uc = u - ur * n_cols
         ru = rc[u]
         gu = g[u]
         for m in range(8):
-            vr = ur + dr[m]
-            vc = uc + dc[m]
-            if vr < 0 or vr >= n_rows or vc < 0 or vc >= n_cols:
+            v = u + off[m]
+            fv = flag[v]
+            if fv == 2:
                 continue
-            v = vr * n_cols + vc
-            if flag[v] == 2 or rc[v] >= 1.0:
+            rv = rc[v]
+            if rv >= 1.0:
                 continue
             if m >= 4:
                 # corner rule: both orthogonal neighbours passable
-                if rc[ur * n_cols + vc] >= 1.0 or rc[vr * n_cols + uc] >= 1.0:
+                if rc[u + ca[m]] >= 1.0 or rc[u + cb[m]] >= 1.0:
                     continue
                 d = s2
             else:
                 d = 1.0
-            rv = rc[v]
-            c = alpha * 0.5 * (ru + rv) * d + beta * d + gamma * rv  # (4.7)
-            gv = gu + c  # (4.6)
-            if flag[v] == 0:
+            gv = gu + (alpha * 0.5 * (ru + rv) * d + beta * d + gamma * rv)  # (4.6), (4.7)
+            if fv == 0:
                 g[v] = gv
                 parent[v] = u
                 flag[v] = 1
-                fkey[v] = gv + k * _heuristic(v, goal, n_cols, rc, alpha, beta, rcmin)  # (4.3)
-                heap[size] = v
-                pos[v] = size
+                f = gv + k * _heuristic(v, goal, stride, rc, alpha, beta, rcmin)  # (4.3)
+                _sift_up(hf, ht, hn, pos, size, f, rv, v)
                 size += 1
-                _sift_up(heap, pos, fkey, rc, size - 1)
             elif gv < g[v]:
-                fkey[v] = fkey[v] - g[v] + gv
+                i = pos[v]
+                f = hf[i] - g[v] + gv
                 g[v] = gv
                 parent[v] = u
-                _sift_up(heap, pos, fkey, rc, pos[v])
+                _sift_up(hf, ht, hn, pos, i, f, rv, v)
     size_arr[0] = 0
     return 1, expanded
 
@@ -278,37 +288,42 @@ def grid_search(
     0.0
     """
     t0 = time.perf_counter()
-    rcf = np.ascontiguousarray(rc, dtype=np.float64).ravel()
     n_rows, n_cols = int(rc.shape[0]), int(rc.shape[1])
-    N = n_rows * n_cols
-    s = start[0] * n_cols + start[1]
-    gl = goal[0] * n_cols + goal[1]
+    stride = n_cols + 2
+    pad = np.ones((n_rows + 2, stride), dtype=np.float64)
+    pad[1:-1, 1:-1] = rc
+    rcf = pad.ravel()
+    N = rcf.size
+    s = (start[0] + 1) * stride + start[1] + 1
+    gl = (goal[0] + 1) * stride + goal[1] + 1
     if rcmin is None:
-        free = rcf[rcf < 1.0]
+        free = rc[rc < 1.0]
         rcmin = float(free.min()) if free.size else 1.0
     g = np.empty(N, dtype=np.float64)
     parent = np.empty(N, dtype=np.int64)
     flag = np.zeros(N, dtype=np.int8)
-    heap = np.empty(N, dtype=np.int64)
+    hf = np.empty(N, dtype=np.float64)
+    ht = np.empty(N, dtype=np.float64)
+    hn = np.empty(N, dtype=np.int64)
     pos = np.empty(N, dtype=np.int64)
-    fkey = np.empty(N, dtype=np.float64)
     g[s] = 0.0
     parent[s] = s
     flag[s] = 1
-    fkey[s] = k * float(_heuristic(s, gl, n_cols, rcf, weights.alpha, weights.beta, rcmin))
-    heap[0] = s
+    hf[0] = k * float(_heuristic(s, gl, stride, rcf, weights.alpha, weights.beta, rcmin))
+    ht[0] = rcf[s]
+    hn[0] = s
     pos[s] = 0
     size = np.array([1], dtype=np.int64)
     expanded = 0
     while True:
         code, n = _search_kernel(
-            rcf, n_rows, n_cols, gl, weights.alpha, weights.beta, weights.gamma, float(k), rcmin,
-            g, parent, flag, heap, pos, fkey, size, int(chunk),
+            rcf, stride, gl, weights.alpha, weights.beta, weights.gamma, float(k), rcmin,
+            g, parent, flag, hf, ht, hn, pos, size, int(chunk),
         )
         expanded += int(n)
         if code == _FOUND:
             idx = _trace(parent, s, gl)
-            cells = np.stack([idx // n_cols, idx % n_cols], axis=1)
+            cells = np.stack([idx // stride - 1, idx % stride - 1], axis=1)
             return SearchOutcome(cells, float(g[gl]), expanded)
         if code == _EXHAUSTED:
             raise NoPathFound(f"goal {goal} unreachable from {start} ({expanded} nodes expanded)")
@@ -532,3 +547,48 @@ def polyline_cost(rc: FloatArray, points: NDArray[Any]) -> float:
     for a, b in itertools.pairwise(P):
         total += float(_segment_cost_kernel(rcc, a[0], a[1], b[0], b[1]))
     return total
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Moving AI benchmark text formats (parsing only; the caller reads the files)
+# ---------------------------------------------------------------------------------------------------------
+def parse_movingai_map(text: str) -> NDArray[np.bool_]:
+    """Passable mask (rows from the top) of a Moving AI ``.map`` text: ``.``, ``G``, ``S`` are passable.
+
+    Handles CRLF line ends (street maps).
+
+    >>> parse_movingai_map("type octile\\r\\nheight 1\\r\\nwidth 3\\r\\nmap\\r\\n.@G\\r\\n").tolist()
+    [[True, False, True]]
+    """
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    header: dict[str, str] = {}
+    i = 0
+    while i < len(lines) and lines[i].strip() != "map":
+        parts = lines[i].split()
+        if len(parts) == 2:
+            header[parts[0]] = parts[1]
+        i += 1
+    h, w = int(header["height"]), int(header["width"])
+    rows = lines[i + 1 : i + 1 + h]
+    grid = np.array([[ch in ".GS" for ch in row[:w]] for row in rows], dtype=bool)
+    if grid.shape != (h, w):
+        raise ValueError(f"map body has shape {grid.shape}, header says {(h, w)}")
+    return grid
+
+
+def parse_movingai_scen(text: str) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """Scenarios of a ``.scen`` text: ``(bucket (S,), start (S, 2) row/col, goal (S, 2), optimal (S,))``.
+
+    In the file x is the column and y the row from the top, 0-based.
+
+    >>> b, s, g, L = parse_movingai_scen("version 1\\n0\\tm.map\\t3\\t1\\t0\\t0\\t2\\t0\\t2.00000000\\n")
+    >>> b.tolist(), s.tolist(), g.tolist(), L.tolist()
+    ([0], [[0, 0]], [[0, 2]], [2.0])
+    """
+    rows = [ln.split("\t") for ln in text.replace("\r", "").split("\n")[1:] if ln.strip()]
+    arr = [[float(x) for x in (r[0], r[4], r[5], r[6], r[7], r[8])] for r in rows]
+    A = np.array(arr, dtype=np.float64).reshape(-1, 6)
+    bucket = A[:, 0].astype(np.int64)
+    start = np.stack([A[:, 2], A[:, 1]], axis=1).astype(np.int64)
+    goal = np.stack([A[:, 4], A[:, 3]], axis=1).astype(np.int64)
+    return bucket, start, goal, A[:, 5]
