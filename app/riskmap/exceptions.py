@@ -64,24 +64,20 @@ class PhysicsInputError(RiskMapError, ValueError):
         super().__init__(f"{field}: {reason}")
 
 
-class InvalidAircraft(PhysicsInputError):
+class InvalidAircraft(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
     """A user-defined aircraft has a missing, non-finite or out-of-range field."""
 
 
-class UnknownAircraft(PhysicsInputError, KeyError):
+class UnknownAircraft(PhysicsInputError, KeyError):  # noqa: N818 (names fixed by the brief)
     """No aircraft of the catalogue (Table 3.2) has the requested id."""
 
     def __str__(self) -> str:
         return f"{self.field}: {self.reason}"
 
 
-class InvalidMission(PhysicsInputError):
+class InvalidMission(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
     """A mission profile (altitude, wind, required coverage) is invalid."""
 
 
-class InvalidRiskParams(PhysicsInputError):
+class InvalidRiskParams(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
     """A risk-assessment parameter (person size, alpha/beta, sample count, kernel size) is invalid."""
-
-
-class InvalidLayers(PhysicsInputError):
-    """The layers handed to the assessment have mismatched shapes or out-of-range values."""
