@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -143,7 +144,7 @@ def _extend(
             best = u
     if best < 0:
         return -1
-    v = counts[0]
+    v = int(counts[0])
     counts[0] += 1
     xy[v, 0] = x
     xy[v, 1] = y
@@ -236,6 +237,15 @@ class DynamicRRTStar:
     True
     """
 
+    _xy: FloatArray
+    _status: IntArray
+    _cost: FloatArray
+    _parent: IntArray
+    _first_child: IntArray
+    _next_sib: IntArray
+    _prev_sib: IntArray
+    _nxt: IntArray
+
     def __init__(
         self,
         risk_per_h: FloatArray,
@@ -297,7 +307,7 @@ class DynamicRRTStar:
         if need > self._xy.shape[0]:
             self._alloc(max(need, 2 * self._xy.shape[0]))
 
-    def _state(self) -> tuple[object, ...]:
+    def _state(self) -> tuple[Any, ...]:
         g = self.geometry
         return (self._risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy, self._status, self._cost,
                 self._parent, self._first_child, self._next_sib, self._prev_sib, self._counts, self._head,

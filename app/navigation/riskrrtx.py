@@ -32,6 +32,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -178,7 +179,7 @@ def _insert(
     bucket_insert(v, xy, head, nxt, box, boy, bm, nbx, nby)
     if best < 0:
         status[v] = PENDING  # Alg. 4 lines 23-24: no parent, goes to I with infinite cost
-        return v
+        return int(v)
     status[v] = MEMBER
     adj_head[v] = -1
     for a in range(k):
@@ -197,7 +198,7 @@ def _insert(
     parent[v] = best
     heap = [(best_c, v)]
     _cascade(heap, lmc, g, parent, adj_head, e_to, e_next, e_w, eps)
-    return v
+    return int(v)
 
 
 @njit(cache=True)
@@ -244,8 +245,8 @@ def _offline_loop(
         r = _insert(xr, yr, risk, gox, goy, cell, xy, status, lmc, g, parent, counts, head, nxt, box, boy,
                     bm, nbx, nby, adj_head, e_to, e_next, e_w, r_ball, eps, buf)
         if r == -2:
-            return k
-    return samples.shape[0]
+            return int(k)
+    return int(samples.shape[0])
 
 
 @njit(cache=True)
@@ -408,7 +409,7 @@ class RiskRRTX:
             return
         new_cap = max(needed, 2 * cap)
 
-        def grow(a: npt.NDArray[np.generic], fill: float) -> npt.NDArray[np.generic]:
+        def grow(a: Any, fill: float) -> Any:
             out = np.full((new_cap, *a.shape[1:]), fill, dtype=a.dtype)
             out[:cap] = a
             return out
@@ -440,7 +441,7 @@ class RiskRRTX:
         g = self.geometry
         return bool(_cell_ok(self._risk, g.origin_x_m, g.origin_y_m, g.cell_m, float(p[0]), float(p[1])))
 
-    def _kernel_state(self) -> tuple[object, ...]:
+    def _kernel_state(self) -> tuple[Any, ...]:
         g = self.geometry
         return (
             self._risk, g.origin_x_m, g.origin_y_m, g.cell_m,
@@ -497,7 +498,7 @@ class RiskRRTX:
         self._grow_nodes(int(self._counts[0]) + n_samples + 8)
         k = 0
         while k < n_samples:
-            k = int(_offline_loop(k, samples, *self._kernel_state(), self.params.max_range_m,
+            k = int(cast(Any, _offline_loop)(k, samples, *self._kernel_state(), self.params.max_range_m,
                                   self.params.ball_radius_m, self._eps, self._buf))
             if k < n_samples:
                 self._grow_edges()
@@ -505,8 +506,8 @@ class RiskRRTX:
     def _insert_state(self, p: FloatArray) -> int:
         self._grow_nodes(int(self._counts[0]) + 2)
         while True:
-            v = int(_insert(float(p[0]), float(p[1]), *self._kernel_state(), self.params.ball_radius_m,
-                            self._eps, self._buf))
+            v = int(cast(Any, _insert)(float(p[0]), float(p[1]), *self._kernel_state(),
+                                       self.params.ball_radius_m, self._eps, self._buf))
             if v != -2:
                 return v
             self._grow_edges()
@@ -566,7 +567,7 @@ class RiskRRTX:
         g = self.geometry
         _update_costs(risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy, self._e_to, self._e_w,
                       int(self._counts[1]))
-        while _connect_pending(*self._kernel_state(), self.params.ball_radius_m, self._buf) == -2:
+        while cast(Any, _connect_pending)(*self._kernel_state(), self.params.ball_radius_m, self._buf) == -2:
             self._grow_edges()
         v = self._find_node(p)
         if v < 0:
