@@ -64,6 +64,7 @@ __all__ = [
     "obstacle_field_for",
     "pfmpepc_plan",
     "predict",
+    "predict_numpy",
     "sample_candidates",
 ]
 
@@ -156,8 +157,12 @@ class Prediction:
     particles_xyth: FloatArray | None = None
 
 
-def _circ_mean(angles: FloatArray, w: FloatArray) -> FloatArray:
-    return np.arctan2((w * np.sin(angles)).sum(axis=-1), (w * np.cos(angles)).sum(axis=-1))
+def _mean_about_first(vals: FloatArray, w: FloatArray, angular: bool) -> FloatArray:
+    """Weighted mean of particles (axis 1) as ``x_0 + sum w (x - x_0)``; angles wrapped about x_0."""
+    ref = vals[:, :1]
+    dev = wrap_angle(vals - ref) if angular else vals - ref
+    out = ref[:, 0] + (w * dev).sum(axis=1)
+    return np.asarray(wrap_angle(out) if angular else out)
 
 
 def predict(
@@ -170,10 +175,13 @@ def predict(
     noise: PredictionNoise,
     *,
     keep_particles: bool = False,
+    backend: str = "numba",
 ) -> Prediction:
     """Predict the closed loop of every candidate equilibrium point and its cost (8.28).
 
     ``candidates`` (C, 3) are ``(rho_m, alpha_rad, beta_rad)`` relative to ``robot_pose``.
+    ``backend`` "numba" (compiled loop, default) or "numpy" (arrays over candidates x particles,
+    looping over steps); both compute the same numbers.
 
     >>> p = PFMPEPCParams(horizon_steps=5, n_particles=3)
     >>> f = ObstacleField((), None, 0.25, CostmapParams())
@@ -182,6 +190,85 @@ def predict(
     >>> bool(pr.cost[0] < pr.cost[1])        # moving to the goal beats standing still
     True
     """
+    if backend == "numpy":
+        return predict_numpy(robot_pose, robot_velocity, goal_pose, candidates, field, params, noise,
+                             keep_particles=keep_particles)
+    if backend != "numba":
+        raise ValueError(f"unknown backend {backend!r}")
+    return _predict_numba(robot_pose, robot_velocity, goal_pose, candidates, field, params, noise,
+                          keep_particles=keep_particles)
+
+
+_EMPTY_GRID = np.zeros((0, 0))
+
+
+def _predict_numba(
+    robot_pose: Any,
+    robot_velocity: Any,
+    goal_pose: Any,
+    candidates: Any,
+    field: ObstacleField,
+    params: PFMPEPCParams,
+    noise: PredictionNoise,
+    *,
+    keep_particles: bool,
+) -> Prediction:
+    from ._kernel import predict_kernel
+
+    H, M = params.horizon_steps, params.n_particles
+    cand = np.ascontiguousarray(np.atleast_2d(np.asarray(candidates, dtype=float)))
+    C = cand.shape[0]
+    if len(field.costmaps) > 2:
+        raise ValueError("at most two costmaps (scan + static) are supported")
+    grids = [(cm.cost, cm.origin_xy_m[0], cm.origin_xy_m[1], cm.resolution_m) for cm in field.costmaps]
+    while len(grids) < 2:
+        grids.append((_EMPTY_GRID, 0.0, 0.0, 1.0))
+    people = field.people_xy_m if field.people_xy_m is not None else np.zeros((0, 1, 2))
+    terms = np.zeros((C, 4))
+    command = np.zeros((C, 2))
+    mean_xyth = np.zeros((C, H + 1, 3))
+    coll = np.zeros(C)
+    parts = np.zeros((C, H + 1, M, 3)) if keep_particles else np.zeros((0, 1, 1, 3))
+    mn = params.motion_noise
+    cp = field.costmap_params
+    predict_kernel(
+        np.asarray(robot_pose, dtype=float), np.asarray(robot_velocity, dtype=float),
+        np.asarray(goal_pose, dtype=float)[:2].copy(), cand,
+        np.ascontiguousarray(noise.motion), np.ascontiguousarray(noise.ep), np.asarray(noise.resample_u),
+        np.ascontiguousarray(grids[0][0], dtype=float), grids[0][1], grids[0][2], grids[0][3],
+        np.ascontiguousarray(grids[1][0], dtype=float), grids[1][1], grids[1][2], grids[1][3],
+        np.ascontiguousarray(people, dtype=float), float(field.people_radius_m),
+        cp.robot_radius_m, cp.decay_per_m, cp.inflation_radius_m,
+        params.gamma_per_s, params.k_per_s, params.h,
+        params.v_max_mps, params.v_min_mps, params.w_max_radps, params.a_max_mps2, params.dw_max_radps2,
+        params.dt_s,
+        mn.a1_rot_from_rot, mn.a2_rot_from_trans, mn.a3_trans_from_trans, mn.a4_trans_from_rot,
+        np.asarray(params.ep_noise_std, dtype=float), 1.0 / (2.0 * params.likelihood_sigma**2),
+        params.resample_threshold_fraction * M, params.collision_cost,
+        terms, command, mean_xyth, coll, parts,
+    )
+    cost = terms @ _lambdas(params)  # (8.28)
+    return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll, terms=terms,
+                      particles_xyth=parts if keep_particles else None)
+
+
+def _lambdas(params: PFMPEPCParams) -> FloatArray:
+    return np.array([params.lambda_position, params.lambda_angular_velocity,
+                     params.lambda_acceleration, params.lambda_obstacle])
+
+
+def predict_numpy(
+    robot_pose: Any,
+    robot_velocity: Any,
+    goal_pose: Any,
+    candidates: Any,
+    field: ObstacleField,
+    params: PFMPEPCParams,
+    noise: PredictionNoise,
+    *,
+    keep_particles: bool = False,
+) -> Prediction:
+    """The numpy path of :func:`predict`: arrays over candidates x particles, a loop over steps."""
     H, M, dt = params.horizon_steps, params.n_particles, params.dt_s
     cand = np.atleast_2d(np.asarray(candidates, dtype=float))
     C = cand.shape[0]
@@ -210,7 +297,9 @@ def predict(
     for i in range(H):
         # control from the equilibrium-point particles: law (8.8)-(8.9) on their weighted mean
         ep_mean = np.stack(
-            [(w * ep[..., 0]).sum(axis=1), _circ_mean(ep[..., 1], w), _circ_mean(ep[..., 2], w)], axis=-1
+            [_mean_about_first(ep[..., 0], w, False), _mean_about_first(ep[..., 1], w, True),
+             _mean_about_first(ep[..., 2], w, True)],
+            axis=-1,
         )
         v, om = control_law(ep_mean, params.gamma_per_s, params.k_per_s, params.h)
         v, om = saturate_velocity(v, om, params.v_max_mps, params.w_max_radps, params.v_min_mps)  # (8.29)
@@ -258,12 +347,10 @@ def predict(
         terms[:, 3] += (c_obs * c_obs).mean(axis=1)
         coll = np.maximum(coll, (c_obs >= params.collision_cost).mean(axis=1))
         mean_xyth[:, i + 1, :2] = X[..., :2].mean(axis=1)
-        mean_xyth[:, i + 1, 2] = np.arctan2(np.sin(X[..., 2]).mean(axis=1), np.cos(X[..., 2]).mean(axis=1))
+        mean_xyth[:, i + 1, 2] = wrap_angle(X[:, 0, 2] + wrap_angle(X[..., 2] - X[:, :1, 2]).mean(axis=1))
         if parts is not None:
             parts[:, i + 1] = X
-    lam = np.array([params.lambda_position, params.lambda_angular_velocity,
-                    params.lambda_acceleration, params.lambda_obstacle])
-    cost = terms @ lam  # (8.28)
+    cost = terms @ _lambdas(params)  # (8.28)
     return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll, terms=terms,
                       particles_xyth=parts)
 

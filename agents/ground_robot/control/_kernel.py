@@ -1,0 +1,310 @@
+"""Compiled (numba) PF-MPEPC prediction: the same algorithm as ``pfmpepc.predict_numpy``.
+
+One loop over candidates (outer), steps, particles; per-candidate quantities (control law,
+motion-model variances) are computed once per step. No fastmath, so results agree with the numpy
+path and the plain reference to rounding. Compiled lazily on first call (no on-disk cache: the
+core writes no files).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=False, inline="always")
+def _wrap(a: float) -> float:
+    # to [-pi, pi); the arguments here are within a few turns, so subtracting turns is cheaper than fmod
+    while a >= math.pi:
+        a -= TWO_PI
+    while a < -math.pi:
+        a += TWO_PI
+    return a
+
+
+@numba.njit(cache=False, inline="always")
+def _sin_over_x(x: float) -> float:
+    if x == 0.0:
+        return 1.0
+    return math.sin(x) / x
+
+
+@numba.njit(cache=False, inline="always", error_model="numpy")
+def _angle_between(cross: float, dot: float) -> float:
+    """atan2(cross, dot): odd Taylor series of atan to z^15 when |z| <= 0.1 (exact to rounding)."""
+    if dot > 0.0 and abs(cross) <= 0.1 * dot:
+        z = cross / dot
+        z2 = z * z
+        return z * (1.0 + z2 * (-1.0 / 3.0 + z2 * (1.0 / 5.0 + z2 * (-1.0 / 7.0 + z2 * (
+            1.0 / 9.0 + z2 * (-1.0 / 11.0 + z2 * (1.0 / 13.0 - z2 / 15.0)))))))
+    return math.atan2(cross, dot)
+
+
+@numba.njit(cache=False, error_model="numpy")
+def _grid_cost(grid, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
+    rows, cols = grid.shape
+    if rows == 0:
+        return 0.0
+    fc = (x - ox) / res
+    fr = (y - oy) / res
+    if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
+        return 0.0
+    return grid[int(fr), int(fc)]
+
+
+@numba.njit(cache=False, error_model="numpy")
+def predict_kernel(  # type: ignore[no-untyped-def]
+    pose0, vel0, goal_xy, cand, motion, epn, ru,
+    grid1, o1x, o1y, res1, grid2, o2x, o2y, res2,
+    people, people_r, cm_r, cm_decay, cm_infl,
+    gamma, kk, hh, vmax, vmin, wmax, amax, dwmax, dt,
+    a1, a2, a3, a4, ep_std, inv2s2, n_thresh, coll_cost,
+    terms, command, mean_xyth, coll, parts,
+):
+    C = cand.shape[0]
+    H = motion.shape[0]
+    M = motion.shape[1]
+    P = people.shape[0]
+    S = people.shape[1]
+    keep = parts.shape[0] > 0
+    x = np.empty(M)
+    y = np.empty(M)
+    th = np.empty(M)
+    tpx = np.empty(M)
+    tpy = np.empty(M)
+    tpt = np.empty(M)
+    er = np.empty(M)
+    ea = np.empty(M)
+    eb = np.empty(M)
+    w = np.empty(M)
+    cw = np.empty(M)
+    nx = np.empty(M)
+    ny = np.empty(M)
+    nt = np.empty(M)
+    idx = np.empty(M, dtype=np.int64)
+    # the alpha disturbance is shared by all candidates: its rotation is computed once
+    cna = np.empty((H, M))
+    sna = np.empty((H, M))
+    for i in range(H):
+        for m in range(M):
+            na = ep_std[1] * epn[i, m, 1]
+            cna[i, m] = math.cos(na)
+            sna[i, m] = math.sin(na)
+    dv_lim = amax * dt
+    dw_lim = dwmax * dt
+    for c in range(C):
+        bearing0 = pose0[2] + cand[c, 1]
+        tx = pose0[0] + cand[c, 0] * math.cos(bearing0)
+        ty = pose0[1] + cand[c, 0] * math.sin(bearing0)
+        tt = _wrap(bearing0 + cand[c, 2])
+        for m in range(M):
+            x[m] = pose0[0]
+            y[m] = pose0[1]
+            th[m] = pose0[2]
+            tpx[m] = tx
+            tpy[m] = ty
+            tpt[m] = tt
+            er[m] = cand[c, 0]
+            ea[m] = cand[c, 1]
+            eb[m] = cand[c, 2]
+            w[m] = 1.0 / M
+        vp = vel0[0]
+        wp = vel0[1]
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        cmax = 0.0
+        mean_xyth[c, 0, 0] = pose0[0]
+        mean_xyth[c, 0, 1] = pose0[1]
+        mean_xyth[c, 0, 2] = pose0[2]
+        if keep:
+            for m in range(M):
+                parts[c, 0, m, 0] = x[m]
+                parts[c, 0, m, 1] = y[m]
+                parts[c, 0, m, 2] = th[m]
+        for i in range(H):
+            # weighted mean of the equilibrium-point particles (about particle 0)
+            mr = 0.0
+            ma = 0.0
+            mb = 0.0
+            for m in range(M):
+                mr += w[m] * (er[m] - er[0])
+                ma += w[m] * _wrap(ea[m] - ea[0])
+                mb += w[m] * _wrap(eb[m] - eb[0])
+            rho = er[0] + mr
+            al = _wrap(ea[0] + ma)
+            be = _wrap(eb[0] + mb)
+            ca = math.cos(al)
+            v = gamma * rho * ca  # (8.8)
+            om = kk * al + gamma * ca * _sin_over_x(al) * (al - hh * be)  # (8.9)
+            # (8.29): common scale factor
+            s_v = 1.0
+            if v > vmax:
+                s_v = vmax / v
+            if vmin < 0.0 and v < vmin:
+                s_v = vmin / v
+            s_w = 1.0
+            if abs(om) > wmax:
+                s_w = wmax / abs(om)
+            s = min(s_v, s_w)
+            v = v * s
+            om = om * s
+            if vmin >= 0.0:
+                v = min(max(v, vmin), vmax)
+            # (8.30)
+            v = min(max(v, vp - dv_lim), vp + dv_lim)
+            om = min(max(om, wp - dw_lim), wp + dw_lim)
+            if i == 0:
+                command[c, 0] = v
+                command[c, 1] = om
+            t1 += om * om
+            t2 += ((v - vp) / dt) ** 2 + ((om - wp) / dt) ** 2
+            vp = v
+            wp = om
+            # motion model constants of this step (8.23)
+            rot = 0.5 * om * dt
+            trans = v * dt * _sin_over_x(rot)
+            sd_rot = math.sqrt(a1 * rot * rot + a2 * trans * trans)
+            sd_tr = math.sqrt(a3 * trans * trans + a4 * 2.0 * rot * rot)
+            tot = 0.0
+            pos = 0.0
+            obs = 0.0
+            ncoll = 0
+            sx = 0.0
+            sy = 0.0
+            ss = 0.0
+            for m in range(M):
+                r1 = rot + sd_rot * motion[i, m, 0]
+                tr = trans + sd_tr * motion[i, m, 1]
+                r2 = rot + sd_rot * motion[i, m, 2]
+                hd = th[m] + r1
+                xm = x[m] + tr * math.cos(hd)
+                ym = y[m] + tr * math.sin(hd)
+                tm = _wrap(th[m] + r1 + r2)
+                x[m] = xm
+                y[m] = ym
+                th[m] = tm
+                # (8.24): EP particle observed from the new state, with disturbance
+                ux = tpx[m] - xm
+                uy = tpy[m] - ym
+                bp = math.atan2(uy, ux)
+                rp = math.sqrt(ux * ux + uy * uy)
+                o_r = rp + ep_std[0] * epn[i, m, 0]
+                o_a = _wrap(_wrap(bp - tm) + ep_std[1] * epn[i, m, 1])
+                o_b = _wrap(_wrap(tpt[m] - bp) + ep_std[2] * epn[i, m, 2])
+                # set-point: the candidate's target seen from the same state
+                # (bearing of the EP particle - bearing of the target) from one small-angle atan2
+                dx = tx - xm
+                dy = ty - ym
+                dlt = _angle_between(dx * uy - dy * ux, dx * ux + dy * uy)
+                d_r = o_r - math.sqrt(dx * dx + dy * dy)
+                d_a = _wrap(dlt + ep_std[1] * epn[i, m, 1])
+                d_b = _wrap(tpt[m] - tt - dlt + ep_std[2] * epn[i, m, 2])
+                wm = w[m] * math.exp(-(d_r * d_r + d_a * d_a + d_b * d_b) * inv2s2)  # (8.25)-(8.26)
+                w[m] = wm
+                tot += wm
+                er[m] = o_r
+                ea[m] = o_a
+                eb[m] = o_b
+                # back to the map frame: bearing tm + o_a = bp + n_alpha (mod 2 pi), rotate (ux, uy)
+                if rp > 0.0:
+                    cb = ux / rp
+                    sb = uy / rp
+                else:
+                    cb = math.cos(bp)
+                    sb = math.sin(bp)
+                tpx[m] = xm + o_r * (cb * cna[i, m] - sb * sna[i, m])
+                tpy[m] = ym + o_r * (sb * cna[i, m] + cb * sna[i, m])
+                tpt[m] = _wrap(tm + o_a + o_b)
+                # cost terms at x(k+i+1|k)
+                gx = xm - goal_xy[0]
+                gy = ym - goal_xy[1]
+                pos += gx * gx + gy * gy
+                co = max(_grid_cost(grid1, o1x, o1y, res1, xm, ym), _grid_cost(grid2, o2x, o2y, res2, xm, ym))
+                if P > 0:
+                    sidx = min(i + 1, S - 1)
+                    dmin = 1e300
+                    for p in range(P):
+                        qx = xm - people[p, sidx, 0]
+                        qy = ym - people[p, sidx, 1]
+                        dp = math.sqrt(qx * qx + qy * qy)
+                        if dp < dmin:
+                            dmin = dp
+                    dmin = max(dmin - people_r, 0.0)
+                    if dmin <= 0.0:
+                        cp = 253.0
+                    elif dmin > cm_infl:
+                        cp = 0.0
+                    elif dmin <= cm_r:
+                        cp = 253.0
+                    else:
+                        cp = 252.0 * math.exp(-cm_decay * (dmin - cm_r))
+                    co = max(co, cp)
+                obs += co * co
+                if co >= coll_cost:
+                    ncoll += 1
+                sx += xm
+                sy += ym
+                ss += _wrap(tm - th[0])
+            # normalise, n_eff (8.27), systematic resampling (SIR)
+            if not tot > 0.0:
+                for m in range(M):
+                    w[m] = 1.0 / M
+            else:
+                for m in range(M):
+                    w[m] = w[m] / tot
+            s2 = 0.0
+            for m in range(M):
+                s2 += w[m] * w[m]
+            n_eff = 1.0 / s2
+            if n_eff < n_thresh:
+                acc = 0.0
+                for m in range(M):
+                    acc += w[m]
+                    cw[m] = acc
+                cw[M - 1] = 1.0
+                k = 0
+                for j in range(M):
+                    pj = (ru[i] + j) / M
+                    while k < M - 1 and cw[k] <= pj:
+                        k += 1
+                    idx[j] = k
+                for j in range(M):
+                    nx[j] = tpx[idx[j]]
+                    ny[j] = tpy[idx[j]]
+                    nt[j] = tpt[idx[j]]
+                for j in range(M):
+                    tpx[j] = nx[j]
+                    tpy[j] = ny[j]
+                    tpt[j] = nt[j]
+                for j in range(M):
+                    nx[j] = er[idx[j]]
+                    ny[j] = ea[idx[j]]
+                    nt[j] = eb[idx[j]]
+                for j in range(M):
+                    er[j] = nx[j]
+                    ea[j] = ny[j]
+                    eb[j] = nt[j]
+                    w[j] = 1.0 / M
+            t0 += pos / M
+            t3 += obs / M
+            if ncoll / M > cmax:
+                cmax = ncoll / M
+            mean_xyth[c, i + 1, 0] = sx / M
+            mean_xyth[c, i + 1, 1] = sy / M
+            mean_xyth[c, i + 1, 2] = _wrap(th[0] + ss / M)
+            if keep:
+                for m in range(M):
+                    parts[c, i + 1, m, 0] = x[m]
+                    parts[c, i + 1, m, 1] = y[m]
+                    parts[c, i + 1, m, 2] = th[m]
+        terms[c, 0] = t0
+        terms[c, 1] = t1
+        terms[c, 2] = t2
+        terms[c, 3] = t3
+        coll[c] = cmax
