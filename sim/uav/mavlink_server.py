@@ -457,7 +457,11 @@ class MavlinkVehicleServer:
                 p += [x, y, msg.z]
             else:
                 p += [msg.param5, msg.param6, msg.param7]
-            result, after = self._execute(cmd, p)
+            try:
+                result, after = self._execute(cmd, p)
+            except Exception:  # a malformed command must still be answered
+                _log.exception("command %d failed", cmd)
+                result, after = int(vh.CommandResult.FAILED), None
             self._recent_acks[key] = (now, result)
             self._send_ack(msg, cmd, result)
             if after is not None:
@@ -491,7 +495,7 @@ class MavlinkVehicleServer:
         """Run one command on the vehicle; returns (MAV_RESULT, optional action after the ack)."""
         params = self.params
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = round(p[1]) == 21196
+            force = _int(p[1]) == 21196
             if p[0] >= 0.5:
                 return self._apply(lambda s: vh.arm(s, params, force=force)), None
             return self._apply(lambda s: vh.disarm(s, params, force=force)), None
@@ -507,18 +511,18 @@ class MavlinkVehicleServer:
         if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._apply(lambda s: vh.return_to_launch(s, params)), None
         if cmd == M.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if not _int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return int(vh.CommandResult.UNSUPPORTED), None
-            return self._apply_px4_mode(int(p[1]), int(p[2])), None
+            return self._apply_px4_mode(_int(p[1]), _int(p[2])), None
         if cmd == M.MAV_CMD_DO_REPOSITION:
             return self._reposition(p), None
         if cmd == M.MAV_CMD_MISSION_START:
-            first = int(p[0]) if p[0] > 0 else 0
+            first = max(_int(p[0]), 0)
             return self._apply(lambda s: vh.start_mission(s, params, first)), None
         if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            return self._apply(lambda s: vh.set_current_mission_item(s, int(p[0]))), None
+            return self._apply(lambda s: vh.set_current_mission_item(s, _int(p[0], -1))), None
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
-            msg_id = int(p[0])
+            msg_id = _int(p[0], -1)
             if msg_id not in _DEFAULT_INTERVALS_S and msg_id != M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 return int(vh.CommandResult.DENIED), None
             return int(vh.CommandResult.ACCEPTED), lambda: self._send_message(msg_id)
@@ -526,7 +530,7 @@ class MavlinkVehicleServer:
             version_id = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
             return int(vh.CommandResult.ACCEPTED), lambda: self._send_message(version_id)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return self._set_interval(int(p[0]), p[1]), None
+            return self._set_interval(_int(p[0], -1), p[1] if math.isfinite(p[1]) else 0.0), None
         return int(vh.CommandResult.UNSUPPORTED), None
 
     def _enu_or_none(self, lat: float, lon: float) -> tuple[float | None, float | None]:
@@ -730,6 +734,11 @@ class MavlinkVehicleServer:
 
     def _mission_ack(self, peer: tuple[int, int], result: int, mission_type: int) -> None:
         self.mav.mission_ack_send(peer[0], peer[1], result, mission_type)
+
+
+def _int(x: float, default: int = 0) -> int:
+    """Integer value of a float command parameter; NaN / inf ("unset") give ``default``."""
+    return round(x) if math.isfinite(x) else default
 
 
 def _cm(v_mps: float) -> int:

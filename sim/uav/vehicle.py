@@ -14,7 +14,7 @@ ellipsoid's radii of curvature at home (meridional ``R_M``, prime vertical ``R_N
 
     lat = lat0 + north / (R_M + h0)        lon = lon0 + east / ((R_N + h0) cos lat0)
 
-which is good to a few centimetres within a few kilometres of home.
+whose distance error is below 2e-4 of the distance (20 cm per km) within 5 km of home.
 
 Modes follow PX4's behaviour: TAKEOFF climbs to the target and switches to HOLD; LAND descends
 (fast above ``land_slow_alt_m``, then ``land_speed_mps``), touches down and disarms after
