@@ -1,0 +1,265 @@
+"""Sampling planners of §4.4 behind the planning contract: riskRRT^X, dynamic RRT*, RRT* (OMPL).
+
+This module is the plugin :data:`app.navigation.registry.PLUGIN_MODULES` looks for; it registers
+
+* ``riskrrtx`` — :class:`app.navigation.riskrrtx.RiskRRTX` (Algs. 4-8);
+* ``dynamic_rrtstar`` — :class:`app.navigation.dynamic_rrt.DynamicRRTStar` ([62]);
+* ``rrtstar_ompl`` — ``og.RRTstar`` with the risk objective (:mod:`app.navigation.ompl_rrt`).
+
+Objective. Every planner minimises the time integral (4.16) of a cell field along the path,
+``∫ f dt`` with ``dt = ds / cruise_speed_mps`` in hours. ``objective="risk_cost"`` (default) integrates
+the normalised risk cost r_c of §4.3.1 (never 0, so a risk-free detour is never free, and comparable
+with riskA*); ``objective="risk_per_h"`` integrates the risk itself, as in Table 4.6 (cost in
+expected casualties). Forbidden cells (r_c = 1) are never crossed. The value is in
+``result.extras["objective_value"]`` and equals ``result.cost / (v * 3600)`` (risk_cost) or
+``result.expected_casualties`` (risk_per_h).
+
+Frames. The contract's grid has row 0 at the north; the kernels use row 0 at the south, so the grid
+is flipped once; local ENU metres are the contract's (origin at the south-west corner).
+
+The tree of a riskRRT^X or dynamic RRT* plan is returned in ``result.extras["tree"]``; pass it with
+the new problem to :func:`replan_online` for the online phase.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from app.navigation.contract import (
+    ParamValue,
+    PlanningProblem,
+    PlanResult,
+    cell_to_local_m,
+    check_endpoints,
+    failure_result,
+    local_m_to_cell,
+    risk_cost_grid,
+    success_result,
+)
+from app.navigation.dynamic_rrt import DynamicRRTStar, DynamicRRTStarParams
+from app.navigation.exceptions import (
+    GoalBlocked,
+    InvalidParameter,
+    NavigationError,
+    NoPathFound,
+    OutsideMap,
+    PlannerTimedOut,
+    StartBlocked,
+)
+from app.navigation.risk_integral import SECONDS_PER_HOUR, GridGeometry
+from app.navigation.riskrrtx import RiskRRTX, RiskRRTXParams, TreePath
+
+if TYPE_CHECKING:
+    from app.navigation.registry import PlannerRegistry
+
+__all__ = [
+    "OBJECTIVES",
+    "SamplingPlanner",
+    "objective_field",
+    "register_planners",
+    "replan_online",
+]
+
+FloatArray = npt.NDArray[np.float64]
+OBJECTIVES: tuple[str, ...] = ("risk_cost", "risk_per_h")
+_CHUNK = 2000  # samples between two deadline checks
+
+
+def objective_field(problem: PlanningProblem, objective: str) -> tuple[FloatArray, GridGeometry]:
+    """The field the sampling planners integrate, in the kernels' frame (row 0 south), ``inf`` forbidden.
+
+    Examples
+    --------
+    >>> p = PlanningProblem(np.array([[0.0, -1.0]]), 5.0, (0, 0), (0, 0))
+    >>> f, g = objective_field(p, "risk_cost")
+    >>> f.tolist(), g.cell_m
+    ([[0.1, inf]], 5.0)
+    """
+    if objective not in OBJECTIVES:
+        raise InvalidParameter("objective", f"must be one of {OBJECTIVES}, got {objective!r}")
+    rc = risk_cost_grid(problem)
+    base = rc if objective == "risk_cost" else np.maximum(np.nan_to_num(problem.risk_per_h, nan=0.0), 0.0)
+    f = np.where(rc >= 1.0, np.inf, base)[::-1]
+    return np.ascontiguousarray(f, dtype=np.float64), GridGeometry(0.0, 0.0, float(problem.cell_size_m))
+
+
+def _endpoints_m(problem: PlanningProblem) -> tuple[FloatArray, FloatArray]:
+    e = cell_to_local_m(np.array([problem.start_cell, problem.goal_cell], dtype=np.float64),
+                        problem.cell_size_m, problem.shape[0])
+    return e[0], e[1]
+
+
+def _result(
+    problem: PlanningProblem, path_xy_m: FloatArray, objective_value: float, *, planner: str,
+    params: Mapping[str, ParamValue], t0: float, nodes: int, extras: Mapping[str, Any],
+) -> PlanResult:
+    cells = local_m_to_cell(path_xy_m, problem.cell_size_m, problem.shape[0])
+    ex = {"objective": params.get("objective", "risk_cost"), "objective_value": objective_value, **extras}
+    return success_result(problem, cells, planner=planner, params=params,
+                          solve_time_s=time.perf_counter() - t0, nodes=nodes, extras=ex)
+
+
+@dataclass
+class SamplingPlanner:
+    """A sampling planner implementing the :class:`~app.navigation.contract.Planner` protocol.
+
+    ``kind`` is ``"riskrrtx"``, ``"dynamic_rrtstar"`` or ``"rrtstar_ompl"``; ``rng`` drives the samples
+    (for OMPL it gives the seed, honoured once per process: see :mod:`app.navigation.ompl_rrt`).
+    """
+
+    name: str
+    kind: str
+    rng: np.random.Generator
+    params: Mapping[str, ParamValue] = field(default_factory=dict)
+    randomised: bool = True
+
+    def plan(self, problem: PlanningProblem, deadline_s: float) -> PlanResult:
+        """Plan; expected failures come back as a result with their status (never raised)."""
+        t0 = time.perf_counter()
+        try:
+            return self._plan(problem, deadline_s, t0)
+        except NavigationError as e:
+            return failure_result(problem, e, planner=self.name, params=self.params,
+                                  solve_time_s=time.perf_counter() - t0)
+
+    def _plan(self, problem: PlanningProblem, deadline_s: float, t0: float) -> PlanResult:
+        p = self.params
+        check_endpoints(problem)
+        objective = str(p.get("objective", "risk_cost"))
+        grid, geo = objective_field(problem, objective)
+        start, goal = _endpoints_m(problem)
+        speed = problem.cruise_speed_mps
+        if self.kind == "rrtstar_ompl":
+            return self._plan_ompl(problem, grid, geo, start, goal, deadline_s, t0)
+        tree: RiskRRTX | DynamicRRTStar
+        if self.kind == "riskrrtx":
+            tree = RiskRRTX(grid, geo, goal, speed, self.rng, RiskRRTXParams(
+                float(p["max_range_m"] or 30.0), float(p["ball_radius_m"] or 30.0),
+                float(p.get("epsilon_casualties") or 0.0)))
+        else:
+            tree = DynamicRRTStar(grid, geo, goal, speed, self.rng, DynamicRRTStarParams(
+                float(p["max_range_m"] or 30.0), float(p["ball_radius_m"] or 30.0),
+                int(p.get("regrow_samples") or 0)))
+        n = int(p["n_samples"] or 0)
+        done = 0
+        while done < n:
+            k = min(_CHUNK, n - done)
+            tree.offline(k)
+            done += k
+            if time.perf_counter() - t0 > deadline_s:
+                break
+        path = tree.plan_from(start)
+        if not math.isfinite(path.cost_casualties):
+            elapsed = time.perf_counter() - t0
+            if done < n:
+                raise PlannerTimedOut(deadline_s, elapsed)
+            raise NoPathFound(f"no tree branch reaches the start after {done} samples")
+        return _result(problem, path.waypoints_xy_m, path.cost_casualties, planner=self.name, params=p, t0=t0,
+                       nodes=path.n_nodes, extras={"tree": tree, "samples": done})
+
+    def _plan_ompl(
+        self, problem: PlanningProblem, grid: FloatArray, geo: GridGeometry, start: FloatArray,
+        goal: FloatArray, deadline_s: float, t0: float,
+    ) -> PlanResult:
+        from app.navigation.ompl_rrt import ompl_rrtstar, ompl_rrtstar_subprocess
+
+        p = self.params
+        seed = int(self.rng.integers(1, 2**31 - 1))
+        budget = max(deadline_s - (time.perf_counter() - t0), 0.0)
+        kw: dict[str, Any] = {"n_iterations": int(p["n_iterations"] or 0),
+                              "max_range_m": float(p["max_range_m"] or 30.0), "seed": seed}
+        if p.get("isolate"):
+            res = ompl_rrtstar_subprocess(grid, geo, start, goal, timeout_s=budget, **kw)
+            if res is None:
+                raise PlannerTimedOut(deadline_s, time.perf_counter() - t0)
+        else:
+            res = ompl_rrtstar(grid, geo, start, goal, time_limit_s=budget, **kw)
+        if not res.exact:
+            if res.n_iterations < int(p["n_iterations"] or 0):
+                raise PlannerTimedOut(deadline_s, time.perf_counter() - t0)
+            raise NoPathFound(f"OMPL RRT* found no exact solution in {res.n_iterations} iterations")
+        value = res.cost_risk_m / (problem.cruise_speed_mps * SECONDS_PER_HOUR)
+        return _result(problem, res.waypoints_xy_m, value, planner=self.name, params=p, t0=t0,
+                       nodes=res.n_vertices, extras={"seed": seed, "iterations": res.n_iterations,
+                                                     "ompl_cost_risk_m": res.cost_risk_m})
+
+
+def replan_online(
+    tree: RiskRRTX | DynamicRRTStar,
+    problem: PlanningProblem,
+    position_cell: tuple[float, float] | None = None,
+    *,
+    planner: str = "riskrrtx",
+    params: Mapping[str, ParamValue] | None = None,
+) -> PlanResult:
+    """Online phase on ``problem``'s new risk map (Alg. 8 for riskRRT^X, prune-and-regrow for [62]).
+
+    ``position_cell`` is the vehicle's ``(row, col)`` (float allowed), default the problem's start.
+    The objective must be the one the tree was built with (``params["objective"]``).
+    """
+    prm: dict[str, ParamValue] = dict(params or {"objective": "risk_cost"})
+    t0 = time.perf_counter()
+    try:
+        objective = str(prm.get("objective", "risk_cost"))
+        grid, _ = objective_field(problem, objective)
+        cell = problem.start_cell if position_cell is None else position_cell
+        pos = cell_to_local_m(np.array([cell], dtype=np.float64), problem.cell_size_m, problem.shape[0])[0]
+        rc = risk_cost_grid(problem)
+        if rc[problem.goal_cell] >= 1.0:
+            raise GoalBlocked(problem.goal_cell)
+        r, c = round(cell[0]), round(cell[1])
+        if not (0 <= r < problem.shape[0] and 0 <= c < problem.shape[1]):
+            raise OutsideMap("start", (r, c), problem.shape)
+        if rc[r, c] >= 1.0:
+            raise StartBlocked((r, c))
+        path: TreePath = tree.online(pos, grid)
+        if not math.isfinite(path.cost_casualties):
+            raise NoPathFound("the repaired tree does not reach the vehicle position")
+        return _result(problem, path.waypoints_xy_m, path.cost_casualties, planner=planner, params=prm, t0=t0,
+                       nodes=path.n_nodes, extras={"tree": tree, "phase": "online"})
+    except NavigationError as e:
+        return failure_result(problem, e, planner=planner, params=prm, solve_time_s=time.perf_counter() - t0)
+
+
+def register_planners(registry: PlannerRegistry) -> None:
+    """Register ``riskrrtx``, ``dynamic_rrtstar`` and ``rrtstar_ompl`` (randomised: they need ``rng``)."""
+    from app.navigation.registry import ParamSpec
+
+    obj = ParamSpec("objective", str, "risk_cost", choices=OBJECTIVES,
+                    doc="field integrated over time (4.16): r_c of §4.3.1 or the risk per hour")
+    rng_ = ParamSpec("max_range_m", float, 30.0, 1e-3, 1e6, doc="planner range δ (Table 4.6: 30 m)")
+    ball = ParamSpec("ball_radius_m", float, 30.0, 1e-3, 1e6, doc="neighbourhood radius r_ball")
+    ns = ParamSpec("n_samples", int, 10000, 1, 10**7, doc="offline samples (Table 4.6: 10,000)")
+
+    def make(kind: str) -> Any:
+        def factory(p: dict[str, ParamValue], rng: np.random.Generator | None) -> SamplingPlanner:
+            if rng is None:  # pragma: no cover - the registry refuses this first
+                raise InvalidParameter("rng", "randomised planner needs rng")
+            return SamplingPlanner(kind, kind, rng, dict(p))
+
+        return factory
+
+    registry.register(
+        "riskrrtx", make("riskrrtx"),
+        (ns, rng_, ball, ParamSpec("epsilon_casualties", float, 0.0, 0.0, 1e6,
+                                   doc="ε of the rewiring cascade, objective units"), obj),
+        randomised=True, doc="riskRRT^X (Algs. 4-8): goal-rooted tree, invalid set, ε-consistent cascade",
+    )
+    registry.register(
+        "dynamic_rrtstar", make("dynamic_rrtstar"),
+        (ns, rng_, ball, ParamSpec("regrow_samples", int, 4000, 0, 10**7, doc="samples after a prune"), obj),
+        randomised=True, doc="dynamic RRT* [62]: prune invalid branches and regrow",
+    )
+    registry.register(
+        "rrtstar_ompl", make("rrtstar_ompl"),
+        (ParamSpec("n_iterations", int, 10000, 1, 10**8, doc="RRT* iterations"), rng_, obj,
+         ParamSpec("isolate", bool, False, doc="solve in a spawn subprocess (seeded, killable)")),
+        randomised=True, doc="RRT* of OMPL 2.0.1 with the risk objective as motionCost",
+    )
