@@ -28,6 +28,8 @@ import numpy as np
 import pyproj
 import shapely
 from numpy.typing import ArrayLike, NDArray
+from pyproj.crs import ProjectedCRS
+from pyproj.crs.coordinate_operation import TransverseMercatorConversion
 from pyproj.exceptions import CRSError
 from shapely.geometry.base import BaseGeometry
 
@@ -224,9 +226,17 @@ class MapGeometry:
     @cached_property
     def local_crs(self) -> pyproj.CRS:
         """The projected CRS of the local ENU plane (transverse Mercator on the anchor, WGS84)."""
-        return pyproj.CRS.from_proj4(
-            f"+proj=tmerc +lat_0={self.anchor_lat_deg!r} +lon_0={self.anchor_lon_deg!r} +k=1 "
-            "+x_0=0 +y_0=0 +ellps=WGS84 +towgs84=0,0,0,0,0,0,0 +units=m +no_defs +type=crs"
+        conv = TransverseMercatorConversion(
+            latitude_natural_origin=float(self.anchor_lat_deg),
+            longitude_natural_origin=float(self.anchor_lon_deg),
+            false_easting=0.0,
+            false_northing=0.0,
+            scale_factor_natural_origin=1.0,
+        )
+        return ProjectedCRS(
+            conversion=conv,
+            geodetic_crs=pyproj.CRS.from_epsg(4326),
+            name=f"CloudNav local TM {self.anchor_lat_deg:.7f} {self.anchor_lon_deg:.7f}",
         )
 
     @cached_property
@@ -312,7 +322,10 @@ class MapGeometry:
 
     def geometry_to_enu(self, geom: Any, crs: Any = "EPSG:4326") -> Any:
         """Reproject shapely geometry (or an array of them) from ``crs`` (x=lon/east) to local ENU."""
-        t = pyproj.Transformer.from_crs(parse_crs(crs), self.local_crs, always_xy=True)
+        if isinstance(crs, str) and crs.upper() in ("EPSG:4326", "OGC:CRS84"):
+            t = self._from_wgs84
+        else:
+            t = pyproj.Transformer.from_crs(parse_crs(crs), self.local_crs, always_xy=True)
 
         def _f(xy: FloatArray) -> FloatArray:
             x, y = t.transform(xy[:, 0], xy[:, 1])
