@@ -111,10 +111,11 @@ def _risk_m(
         if not math.isfinite(r):
             return math.inf
         t_next = min(t_max_x, t_max_y, 1.0)
+        if t_next >= 1.0 - 1e-12:  # last piece (a rounding sliver past the end point is not a crossing)
+            acc += r * (1.0 - t)
+            break
         acc += r * (t_next - t)  # (4.17) on a piece of constant risk
         t = t_next
-        if t >= 1.0:
-            break
         if t_max_x < t_max_y:
             j += step_j
             t_max_x += t_delta_x
