@@ -456,8 +456,8 @@ def success_result(
     # expected casualties: integral of R dt, dt = ds / v in hours
     exp_cas = float((np.maximum(R, 0.0) * lengths_m).sum() / problem.cruise_speed_mps / 3600.0)
     if length_m > 0:
-        mean_r = float((R * lengths_m).sum() / length_m)
         max_r = float(R.max())
+        mean_r = min(float((R * lengths_m).sum() / length_m), max_r)  # no rounding above the max
         mean_rc = cost / length_m
     else:  # degenerate: start == goal
         i0, j0 = (round(W[0, 0]), round(W[0, 1])) if len(W) else (0, 0)

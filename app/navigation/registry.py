@@ -97,6 +97,7 @@ class PlannerInfo:
     params: tuple[ParamSpec, ...]
     randomised: bool = False
     doc: str = ""
+    quick_params: Mapping[str, ParamValue] = field(default_factory=dict)
 
 
 @dataclass
@@ -113,11 +114,18 @@ class PlannerRegistry:
         *,
         randomised: bool = False,
         doc: str = "",
+        quick_params: Mapping[str, ParamValue] | None = None,
     ) -> None:
-        """Add a planner; a second registration under the same name raises :class:`InvalidParameter`."""
+        """Add a planner; a second registration under the same name raises :class:`InvalidParameter`.
+
+        ``quick_params`` are the settings the conformance test uses on its small maps (e.g. fewer
+        samples); they are validated here.
+        """
         if not name or name in self._planners:
             raise InvalidParameter("planner", f"name {name!r} empty or already registered")
-        self._planners[name] = PlannerInfo(name, factory, tuple(params), randomised, doc)
+        info = PlannerInfo(name, factory, tuple(params), randomised, doc, dict(quick_params or {}))
+        self._planners[name] = info
+        self.validate(name, info.quick_params)
 
     def names(self) -> tuple[str, ...]:
         """Registered names, sorted."""
