@@ -170,7 +170,7 @@ def cast_rays_grid(grid: OccupancyGrid, x_m: float, y_m: float, bearings_rad: Fl
     >>> cast_rays_grid(g, 1.0, 2.0, np.zeros(0), 30.0).shape
     (0,)
     """
-    mask = np.ascontiguousarray(grid.blocked_mask(unknown_is_obstacle), dtype=np.uint8)
+    mask = grid.blocked_u8(unknown_is_obstacle)
     u0, v0, rot = _sensor_in_grid(grid, x_m, y_m, 0.0)
     ang = np.ascontiguousarray(np.asarray(bearings_rad, dtype=float) + rot)
     t = _dda_kernel(mask, u0, v0, ang, range_max_m / grid.resolution_m)

@@ -260,6 +260,17 @@ class OccupancyGrid:
             return out
         return self.occupied
 
+    def blocked_u8(self, unknown_is_blocked: bool = False) -> NDArray[np.uint8]:
+        """:meth:`blocked_mask` as a C-contiguous uint8 array, computed once per grid (compiled kernels)."""
+        key = "_blocked_u8_unknown" if unknown_is_blocked else "_blocked_u8"
+        cached = self.__dict__.get(key)
+        if cached is None:
+            cached = np.ascontiguousarray(self.blocked_mask(unknown_is_blocked), dtype=np.uint8)
+            cached.flags.writeable = False
+            self.__dict__[key] = cached
+        out: NDArray[np.uint8] = cached
+        return out
+
     @cached_property
     def distance_to_occupied_m(self) -> FloatArray:
         """Euclidean distance (m) from each cell centre to the nearest occupied cell centre (inf if none)."""
