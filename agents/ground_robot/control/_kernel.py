@@ -192,8 +192,8 @@ def predict_kernel(  # type: ignore[no-untyped-def]
                 # (8.24): EP particle observed from the new state, with disturbance
                 ux = tpx[m] - xm
                 uy = tpy[m] - ym
-                bp = math.atan2(uy, ux)
                 rp = math.sqrt(ux * ux + uy * uy)
+                bp = math.atan2(uy, ux) if rp > 0.0 else tm
                 o_r = rp + ep_std[0] * epn[i, m, 0]
                 o_a = _wrap(_wrap(bp - tm) + ep_std[1] * epn[i, m, 1])
                 o_b = _wrap(_wrap(tpt[m] - bp) + ep_std[2] * epn[i, m, 2])

@@ -9,6 +9,8 @@ robot is described by the polar error ``(rho_m, alpha_rad, beta_rad)`` of (8.1)-
 * ``beta``  ``-theta - alpha`` measured in the target frame (8.4), i.e. the target heading minus
   the bearing of the line robot -> target; ``theta_target = theta + alpha + beta``.
 
+At ``rho = 0`` the bearing is undefined; it is taken as the robot heading (``alpha = 0``).
+
 The kinematics (8.5) are, with this definition (derived from the Cartesian unicycle; the third
 row of (8.5) is garbled in the thesis text and (8.10) carries the opposite sign for ``beta_dot``):
 
@@ -70,7 +72,8 @@ def pose_to_polar(robot_pose: Any, target_pose: Any) -> FloatArray:
     dx = t[..., 0] - r[..., 0]
     dy = t[..., 1] - r[..., 1]
     rho = np.hypot(dx, dy)  # (8.2)
-    bearing = np.arctan2(dy, dx)
+    # on the target the bearing is undefined: take the robot heading (alpha = 0)
+    bearing = np.where(rho > 0.0, np.arctan2(dy, dx), r[..., 2])
     alpha = wrap_angle(bearing - r[..., 2])  # (8.3)
     beta = wrap_angle(t[..., 2] - bearing)  # (8.4): -theta - alpha in the target frame
     return np.stack(np.broadcast_arrays(rho, alpha, beta), axis=-1)

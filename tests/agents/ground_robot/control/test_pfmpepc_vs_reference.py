@@ -1,0 +1,74 @@
+"""The vectorised PF-MPEPC (numba and numpy paths) against the plain loop reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.ground_robot.control.contract import LocalPlanProblem
+from agents.ground_robot.control.params import PFMPEPCParams
+from agents.ground_robot.control.pfmpepc import (
+    draw_prediction_noise,
+    obstacle_field_for,
+    pfmpepc_plan,
+    predict,
+)
+from agents.ground_robot.control.reference import reference_plan, reference_predict
+
+
+def _problem():
+    wall = np.column_stack([np.full(15, 1.2), np.linspace(-0.35, 0.35, 15)])
+    people = np.array([[[1.0, 0.8], [1.0, 0.7], [1.0, 0.6]], [[2.5, -1.0], [2.4, -0.9], [2.3, -0.8]]])
+    return LocalPlanProblem((0.1, -0.1, 0.2), (0.15, 0.05), (2.5, 0.3, 0.0),
+                            obstacle_points_xy_m=wall, people_xy_m=people)
+
+
+@pytest.mark.parametrize("sigma", [0.05, 0.01])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_costs_equal_reference_on_same_draws(backend, sigma):
+    params = PFMPEPCParams(horizon_steps=12, n_particles=16, likelihood_sigma=sigma,
+                           ep_noise_std=(0.03, 0.02, 0.02))
+    prob = _problem()
+    field = obstacle_field_for(prob, params)
+    rng = np.random.default_rng(31)
+    noise = draw_prediction_noise(rng, params)
+    cands = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.2, -0.5], [1.5, -0.6, 1.0],
+                      [0.05, 1.5, 1.5], [1.9, -1.5, -1.5], [0.7, 0.3, 0.2]])
+    got = predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params, noise,
+                  backend=backend)
+    ref = reference_predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params, noise)
+    np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-9)
+    np.testing.assert_allclose(got.terms, np.array(ref.terms), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got.command, np.array(ref.command), atol=1e-12)
+    np.testing.assert_allclose(got.collision_prob, ref.collision_prob)
+    np.testing.assert_allclose(got.mean_xyth[..., :2], np.array(ref.mean_xy), atol=1e-12)
+    # the comparison exercised the resampling branch (8.27) and the obstacle term
+    assert sum(ref.n_resampled) > 0
+    assert np.any(got.terms[:, 3] > 0)
+
+
+def test_different_draws_give_different_costs():
+    # guards the test above against a cost that ignores the noise
+    params = PFMPEPCParams(horizon_steps=12, n_particles=16)
+    prob = _problem()
+    field = obstacle_field_for(prob, params)
+    cands = np.array([[1.5, -0.6, 1.0]])
+    a = predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params,
+                draw_prediction_noise(np.random.default_rng(1), params))
+    b = predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params,
+                draw_prediction_noise(np.random.default_rng(2), params))
+    assert a.cost[0] != b.cost[0]
+
+
+def test_full_cycle_equals_reference_cycle():
+    params = PFMPEPCParams(horizon_steps=10, n_particles=8, n_candidates=30)
+    prob = _problem()
+    warm = (1.0, 0.5, 0.3)
+    got = pfmpepc_plan(prob, params, np.random.default_rng(41), warm_start_pose=warm)
+    ref = reference_plan(prob, params, np.random.default_rng(41), warm_start_pose=warm)
+    assert got.status == ref.status
+    assert got.cost == pytest.approx(ref.cost, rel=1e-9)
+    np.testing.assert_allclose(got.command, ref.command, atol=1e-12)
+    np.testing.assert_allclose(got.equilibrium_point, ref.equilibrium_point, atol=1e-12)
+    np.testing.assert_allclose(got.trajectory[:, :2], ref.trajectory[:, :2], atol=1e-12)
+    assert got.n_evaluated == ref.n_evaluated == 30
