@@ -1,0 +1,327 @@
+"""The agent end of the cloud link: a Zenoh client session that survives the cloud going away.
+
+:class:`AgentLink` opens a client session to the cloud's router, declares the agent's liveliness token
+and command queryable, pings the cloud and answers the cloud's pings (connection diagnostic, thesis
+§2.2.2), and publishes telemetry and events. When no pong has come back for ``reconnect_after_s`` it
+closes the session and keeps reopening it until the cloud answers again, re-declaring everything.
+
+Commands arrive as Zenoh queries; they are handed to a worker thread so that a slow command (a MAVLink
+command waiting for its acknowledgement) never stalls the pings.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from protocol import (
+    CommandAck,
+    CommandRequest,
+    CommandResult,
+    Event,
+    LinkMonitor,
+    LinkReport,
+    LinkState,
+    LinkThresholds,
+    Ping,
+    Pong,
+    alive_key,
+    command_key,
+    decode,
+    encode,
+    event_key,
+    link_key,
+    telemetry_key,
+)
+from protocol.messages import Payload
+
+log = logging.getLogger(__name__)
+
+CommandHandler = Callable[[CommandRequest], CommandAck]
+LinkListener = Callable[[LinkState, LinkState], None]
+
+
+def zenoh_client_config(endpoint: str) -> zenoh.Config:
+    """A client-mode Zenoh config connecting to ``endpoint`` only (no multicast scouting)."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+@dataclass(frozen=True)
+class AgentLinkConfig:
+    """Identity of the agent and the rules of its link."""
+
+    kind: str
+    agent_id: str
+    endpoint: str = "tcp/127.0.0.1:7447"
+    thresholds: LinkThresholds = field(default_factory=LinkThresholds)
+    reconnect_after_s: float = 3.0
+    open_retry_s: float = 0.5
+
+
+class AgentLink:
+    """Zenoh client session, presence, commands and the on-board connection diagnostic."""
+
+    def __init__(
+        self,
+        config: AgentLinkConfig,
+        on_command: CommandHandler,
+        on_link_change: LinkListener | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self._on_command = on_command
+        self._on_link_change = on_link_change
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._session: zenoh.Session | None = None
+        self._declared: list[Any] = []
+        self._monitor = LinkMonitor(config.thresholds, now_s=clock())
+        self._state = LinkState.DISCONNECTED
+        self._state_since_unix_s = time.time()
+        self._seq = 0
+        self._stop = threading.Event()
+        self._commands: queue.Queue[Any] = queue.Queue()
+        self._threads: list[threading.Thread] = []
+        self._opened_mono_s = 0.0
+        self._outbox: list[tuple[str, Payload]] = []
+
+    # ----------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Start the link threads (session keeper + pinger, command worker). Returns at once."""
+        self._threads = [
+            threading.Thread(target=self._run, name=f"link-{self.config.agent_id}", daemon=True),
+            threading.Thread(target=self._command_worker, name=f"cmd-{self.config.agent_id}", daemon=True),
+        ]
+        for t in self._threads:
+            t.start()
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        """Stop the threads and close the session."""
+        self._stop.set()
+        self._commands.put(None)
+        for t in self._threads:
+            t.join(timeout=timeout_s)
+        self._close_session()
+
+    # ------------------------------------------------------------------ queries
+    def report(self) -> LinkReport:
+        """The agent's current view of the link (goes into every telemetry message)."""
+        with self._lock:
+            return LinkReport(
+                state=self._state, rtt_ms=self._monitor.rtt_ms, since_unix_s=self._state_since_unix_s
+            )
+
+    @property
+    def state(self) -> LinkState:
+        """Current link state."""
+        with self._lock:
+            return self._state
+
+    # ---------------------------------------------------------------- publishing
+    def publish_telemetry(self, message: Payload) -> None:
+        """Publish a telemetry payload (dropped silently while there is no session)."""
+        self._put(telemetry_key(self.config.kind, self.config.agent_id), message)
+
+    OUTBOX_MAX = 200
+
+    def publish_event(self, event: Event) -> None:
+        """Publish an event; while the cloud is unreachable it waits in a bounded outbox, sent later."""
+        log.info("event %s: %s", event.name, event.message)
+        key = event_key(self.config.kind, self.config.agent_id)
+        with self._lock:
+            if self._session is None or self._state == LinkState.DISCONNECTED:
+                self._outbox.append((key, event))
+                del self._outbox[: -self.OUTBOX_MAX]
+                return
+        self._put(key, event)
+
+    def _flush_outbox(self) -> None:
+        with self._lock:
+            pending, self._outbox = self._outbox, []
+        for key, message in pending:
+            self._put(key, message)
+
+    def event(self, name: str, message: str = "", severity: str = "info", **data: Any) -> None:
+        """Build and publish an :class:`Event` from this agent."""
+        self.publish_event(
+            Event(
+                source_kind=self.config.kind,  # type: ignore[arg-type]
+                source_id=self.config.agent_id,
+                t_unix_s=time.time(),
+                name=name,
+                severity=severity,  # type: ignore[arg-type]
+                message=message,
+                data=data,
+            )
+        )
+
+    def _put(self, key: str, message: Payload) -> None:
+        session = self._session
+        if session is None:
+            return
+        try:
+            session.put(key, encode(message))
+        except Exception as exc:  # a session closing under us: the keeper reopens it
+            log.debug("put on %s failed: %s", key, exc)
+
+    # ------------------------------------------------------------------ internals
+    def _open_session(self) -> bool:
+        cfg = self.config
+        try:
+            session = zenoh.open(zenoh_client_config(cfg.endpoint))
+        except Exception as exc:
+            log.debug("cloud not reachable at %s: %s", cfg.endpoint, exc)
+            return False
+        kind, aid = cfg.kind, cfg.agent_id
+        declared: list[Any] = [
+            session.liveliness().declare_token(alive_key(kind, aid)),
+            session.declare_queryable(command_key(kind, aid), self._commands.put),
+            session.declare_subscriber(link_key(kind, aid, "down", "ping"), self._on_cloud_ping),
+            session.declare_subscriber(link_key(kind, aid, "down", "pong"), self._on_cloud_pong),
+        ]
+        with self._lock:
+            self._session = session
+            self._declared = declared
+            self._opened_mono_s = self._clock()
+        log.info("%s/%s connected to the cloud at %s", kind, aid, cfg.endpoint)
+        return True
+
+    def _close_session(self) -> None:
+        with self._lock:
+            session, declared = self._session, self._declared
+            self._session, self._declared = None, []
+        if session is None:
+            return
+        for d in declared:
+            try:
+                d.undeclare()
+            except Exception:
+                pass
+        try:
+            session.close()
+        except Exception as exc:
+            log.debug("closing session: %s", exc)
+
+    def _on_cloud_ping(self, sample: zenoh.Sample) -> None:
+        try:
+            ping = decode(sample.payload.to_bytes(), Ping)
+        except Exception:
+            log.warning("malformed ping from the cloud dropped")
+            return
+        pong = Pong(
+            seq=ping.seq,
+            sent_mono_s=ping.sent_mono_s,
+            responder=self.config.agent_id,
+            responder_link=self.report(),
+        )
+        self._put(link_key(self.config.kind, self.config.agent_id, "up", "pong"), pong)
+
+    def _on_cloud_pong(self, sample: zenoh.Sample) -> None:
+        try:
+            pong = decode(sample.payload.to_bytes(), Pong)
+        except Exception:
+            log.warning("malformed pong from the cloud dropped")
+            return
+        with self._lock:
+            self._monitor.pong_received(pong.seq, pong.sent_mono_s, self._clock())
+        self._evaluate()
+
+    def _evaluate(self) -> None:
+        now = self._clock()
+        with self._lock:
+            new = self._monitor.state(now)
+            old = self._state
+            if new == old:
+                return
+            self._state = new
+            self._state_since_unix_s = time.time()
+        log.info("link %s -> %s", old.value, new.value)
+        if new != LinkState.DISCONNECTED:
+            self._flush_outbox()
+        if self._on_link_change is not None:
+            try:
+                self._on_link_change(old, new)
+            except Exception:
+                log.exception("link listener failed")
+
+    def _run(self) -> None:
+        cfg = self.config
+        period = cfg.thresholds.ping_period_s
+        next_ping = self._clock()
+        while not self._stop.is_set():
+            if self._session is None:
+                if not self._open_session():
+                    self._evaluate()
+                    self._stop.wait(cfg.open_retry_s)
+                    continue
+                next_ping = self._clock()
+            now = self._clock()
+            if now >= next_ping:
+                with self._lock:
+                    seq = self._seq
+                    self._seq += 1
+                    self._monitor.ping_sent(seq, now)
+                self._put(
+                    link_key(cfg.kind, cfg.agent_id, "up", "ping"),
+                    Ping(seq=seq, sent_mono_s=now, sender=cfg.agent_id),
+                )
+                next_ping = now + period
+            self._evaluate()
+            # a cloud that has not answered for a while is gone: reopen the session until it is back
+            last = self._monitor.last_pong_s
+            since = last if last is not None and last > self._opened_mono_s else self._opened_mono_s
+            if now - since > cfg.reconnect_after_s:
+                log.info("no answer from the cloud for %.1f s: reopening the session", now - since)
+                self._close_session()
+                continue
+            self._stop.wait(min(0.05, period))
+
+    def _command_worker(self) -> None:
+        while True:
+            query = self._commands.get()
+            if query is None:
+                return
+            try:
+                self._answer(query)
+            except Exception:
+                log.exception("command handling failed")
+            finally:
+                try:
+                    query.drop()
+                except Exception:
+                    pass
+
+    def _answer(self, query: zenoh.Query) -> None:
+        payload = query.payload
+        try:
+            request = decode(payload.to_bytes() if payload is not None else b"", CommandRequest)
+        except Exception as exc:
+            ack = CommandAck(
+                command_id="",
+                result=CommandResult.INVALID,
+                message=f"malformed command: {exc}",
+                t_unix_s=time.time(),
+            )
+        else:
+            try:
+                ack = self._on_command(request)
+            except Exception as exc:
+                log.exception("command %s failed", request.name)
+                ack = CommandAck(
+                    command_id=request.command_id,
+                    result=CommandResult.FAILED,
+                    message=str(exc),
+                    t_unix_s=time.time(),
+                )
+        query.reply(query.key_expr, encode(ack))

@@ -1,0 +1,68 @@
+"""The FastAPI application: ``create_app(settings)`` (no import-time singleton)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.responses import RedirectResponse
+from fastapi.staticfiles import StaticFiles
+
+from app.api.auth import Role, authenticate, issue_token
+from app.api.metrics import Metrics
+from app.api.routes import fleet, system
+from app.fleet.service import FleetService
+from app.settings import Settings
+from app.store import Store
+from workers.celery_app import create_celery
+
+log = logging.getLogger(__name__)
+
+WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the API; long-lived clients (store, Zenoh, Celery) open in the lifespan and close there."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        store = Store(settings.resolved_database_url())
+        store.create_schema()
+        if settings.bootstrap_token and authenticate(store, settings.bootstrap_token) is None:
+            issue_token(store, "bootstrap operator", Role.OPERATOR, token=settings.bootstrap_token)
+        fleet_service = FleetService(settings, store)
+        fleet_service.start()
+        app.state.settings = settings
+        app.state.store = store
+        app.state.fleet = fleet_service
+        app.state.celery = create_celery(settings)
+        app.state.metrics = Metrics(fleet_service)
+        log.info("CloudNav API ready (store %s)", store.engine.dialect.name)
+        try:
+            yield
+        finally:
+            fleet_service.stop()
+            store.close()
+
+    app = FastAPI(
+        title="CloudNav",
+        version="0.1.0",
+        summary="Plans and supervises navigation among people: drones over cities, robots in crowds",
+        lifespan=lifespan,
+    )
+    app.include_router(system.router)
+    app.include_router(fleet.router)
+    if WEB_DIR.is_dir():
+        app.mount("/dashboard", StaticFiles(directory=WEB_DIR / "dashboard", html=True), name="dashboard")
+        app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
+
+    @app.get("/", include_in_schema=False)
+    def root() -> RedirectResponse:
+        return RedirectResponse("/dashboard/")
+
+    return app

@@ -1,0 +1,246 @@
+"""SQLAlchemy 2 store. Every write is one transaction, so a failed request never leaves half a change."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import JSON, Boolean, Float, Index, String, create_engine, event, select, text
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class AgentRecord(Base):
+    """A vehicle or robot, registered on first contact; keeps its last state across restarts."""
+
+    __tablename__ = "agents"
+    key: Mapped[str] = mapped_column(String(80), primary_key=True)  # "{kind}/{agent_id}"
+    kind: Mapped[str] = mapped_column(String(16), index=True)
+    agent_id: Mapped[str] = mapped_column(String(64))
+    first_seen_unix_s: Mapped[float] = mapped_column(Float)
+    last_seen_unix_s: Mapped[float] = mapped_column(Float)
+    last_state: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    link_state: Mapped[str] = mapped_column(String(16), default="disconnected")
+    link_rtt_ms: Mapped[float | None] = mapped_column(Float, nullable=True)
+
+
+class TokenRecord(Base):
+    """A bearer token: only its SHA-256 is stored."""
+
+    __tablename__ = "tokens"
+    token_id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    name: Mapped[str] = mapped_column(String(120))
+    role: Mapped[str] = mapped_column(String(16))
+    token_sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    created_unix_s: Mapped[float] = mapped_column(Float)
+    revoked: Mapped[bool] = mapped_column(Boolean, default=False)
+
+
+class EventRecord(Base):
+    """An event from an agent or from the cloud (link changes, contingencies, command outcomes)."""
+
+    __tablename__ = "events"
+    event_id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    source_kind: Mapped[str] = mapped_column(String(16))
+    source_id: Mapped[str] = mapped_column(String(64))
+    t_unix_s: Mapped[float] = mapped_column(Float)
+    name: Mapped[str] = mapped_column(String(80))
+    severity: Mapped[str] = mapped_column(String(16))
+    message: Mapped[str] = mapped_column(String(1000), default="")
+    data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+    __table_args__ = (Index("ix_events_t", "t_unix_s"),)
+
+
+@dataclass(frozen=True)
+class AgentRow:
+    """A registry row, detached from the session."""
+
+    kind: str
+    agent_id: str
+    first_seen_unix_s: float
+    last_seen_unix_s: float
+    last_state: dict[str, Any] | None
+    link_state: str
+    link_rtt_ms: float | None
+
+
+@dataclass(frozen=True)
+class TokenRow:
+    token_id: str
+    name: str
+    role: str
+    token_sha256: str
+    created_unix_s: float
+    revoked: bool
+
+
+@dataclass(frozen=True)
+class EventRow:
+    event_id: str
+    source_kind: str
+    source_id: str
+    t_unix_s: float
+    name: str
+    severity: str
+    message: str
+    data: dict[str, Any]
+
+
+def _agent_row(r: AgentRecord) -> AgentRow:
+    return AgentRow(
+        r.kind, r.agent_id, r.first_seen_unix_s, r.last_seen_unix_s, r.last_state, r.link_state, r.link_rtt_ms
+    )
+
+
+def _token_row(r: TokenRecord) -> TokenRow:
+    return TokenRow(r.token_id, r.name, r.role, r.token_sha256, r.created_unix_s, r.revoked)
+
+
+def _event_row(r: EventRecord) -> EventRow:
+    return EventRow(
+        r.event_id, r.source_kind, r.source_id, r.t_unix_s, r.name, r.severity, r.message, r.data or {}
+    )
+
+
+class Store:
+    """The durable store. Thread-safe (one session per call)."""
+
+    def __init__(self, url: str) -> None:
+        connect_args: dict[str, Any] = {}
+        if url.startswith("sqlite"):
+            connect_args = {"check_same_thread": False, "timeout": 15}
+        self.url = url
+        self.engine: Engine = create_engine(url, connect_args=connect_args, pool_pre_ping=True)
+        if url.startswith("sqlite"):
+            event.listen(self.engine, "connect", _sqlite_pragmas)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def create_schema(self) -> None:
+        """Create missing tables (idempotent)."""
+        Base.metadata.create_all(self.engine)
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    @contextmanager
+    def _tx(self) -> Iterator[Session]:
+        with self._sessions.begin() as session:
+            yield session
+
+    def ping(self) -> None:
+        """Raise if the database does not answer."""
+        with self.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+
+    # ----------------------------------------------------------------- agents
+    def upsert_agents(self, rows: Iterable[AgentRow]) -> None:
+        """Insert new agents and update known ones, in one transaction."""
+        rows = list(rows)
+        if not rows:
+            return
+        with self._tx() as s:
+            for row in rows:
+                key = f"{row.kind}/{row.agent_id}"
+                rec = s.get(AgentRecord, key)
+                if rec is None:
+                    s.add(
+                        AgentRecord(
+                            key=key,
+                            kind=row.kind,
+                            agent_id=row.agent_id,
+                            first_seen_unix_s=row.first_seen_unix_s,
+                            last_seen_unix_s=row.last_seen_unix_s,
+                            last_state=row.last_state,
+                            link_state=row.link_state,
+                            link_rtt_ms=row.link_rtt_ms,
+                        )
+                    )
+                else:
+                    rec.last_seen_unix_s = max(rec.last_seen_unix_s, row.last_seen_unix_s)
+                    if row.last_state is not None:
+                        rec.last_state = row.last_state
+                    rec.link_state = row.link_state
+                    rec.link_rtt_ms = row.link_rtt_ms
+
+    def list_agents(self, kind: str | None = None) -> list[AgentRow]:
+        with self._tx() as s:
+            q = select(AgentRecord).order_by(AgentRecord.key)
+            if kind is not None:
+                q = q.where(AgentRecord.kind == kind)
+            return [_agent_row(r) for r in s.scalars(q)]
+
+    # ----------------------------------------------------------------- tokens
+    def add_token(self, row: TokenRow) -> None:
+        with self._tx() as s:
+            s.add(
+                TokenRecord(
+                    token_id=row.token_id,
+                    name=row.name,
+                    role=row.role,
+                    token_sha256=row.token_sha256,
+                    created_unix_s=row.created_unix_s,
+                    revoked=row.revoked,
+                )
+            )
+
+    def find_token(self, token_sha256: str) -> TokenRow | None:
+        with self._tx() as s:
+            rec = s.scalars(select(TokenRecord).where(TokenRecord.token_sha256 == token_sha256)).first()
+            return _token_row(rec) if rec is not None else None
+
+    def list_tokens(self) -> list[TokenRow]:
+        with self._tx() as s:
+            return [
+                _token_row(r) for r in s.scalars(select(TokenRecord).order_by(TokenRecord.created_unix_s))
+            ]
+
+    def revoke_token(self, token_id: str) -> bool:
+        with self._tx() as s:
+            rec = s.get(TokenRecord, token_id)
+            if rec is None:
+                return False
+            rec.revoked = True
+            return True
+
+    # ----------------------------------------------------------------- events
+    def add_events(self, rows: Iterable[EventRow]) -> None:
+        rows = list(rows)
+        if not rows:
+            return
+        with self._tx() as s:
+            for r in rows:
+                if s.get(EventRecord, r.event_id) is not None:
+                    continue  # the same event delivered twice (an agent's outbox after a reconnect)
+                s.add(
+                    EventRecord(
+                        event_id=r.event_id,
+                        source_kind=r.source_kind,
+                        source_id=r.source_id,
+                        t_unix_s=r.t_unix_s,
+                        name=r.name,
+                        severity=r.severity,
+                        message=r.message[:1000],
+                        data=r.data,
+                    )
+                )
+
+    def recent_events(self, limit: int = 100, source_id: str | None = None) -> list[EventRow]:
+        with self._tx() as s:
+            q = select(EventRecord).order_by(EventRecord.t_unix_s.desc()).limit(limit)
+            if source_id is not None:
+                q = q.where(EventRecord.source_id == source_id)
+            return [_event_row(r) for r in s.scalars(q)]
+
+
+def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
+    cur = dbapi_conn.cursor()
+    cur.execute("PRAGMA journal_mode=WAL")
+    cur.execute("PRAGMA synchronous=NORMAL")
+    cur.close()

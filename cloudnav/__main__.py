@@ -1,0 +1,3 @@
+from cloudnav.cli import main
+
+raise SystemExit(main())
