@@ -2,6 +2,13 @@
 Dubins smoothing, grid baselines and the planner registry. Pure: no I/O, no globals."""
 
 from app.navigation.baselines_grid import astar_length, rastar
+from app.navigation.borderland import (
+    BorderlandOutcome,
+    GridPathState,
+    RepairReport,
+    borderland_repair,
+    initial_state,
+)
 from app.navigation.contract import (
     Planner,
     PlanningProblem,
@@ -16,6 +23,7 @@ from app.navigation.contract import (
     risk_cost_grid,
     success_result,
 )
+from app.navigation.dubins import DubinsPath, DubinsSmoothing, dubins_shortest, smooth_path
 from app.navigation.exceptions import (
     GoalBlocked,
     InvalidParameter,
@@ -40,8 +48,12 @@ from app.navigation.registry import ParamSpec, PlannerRegistry, default_registry
 from app.navigation.riskastar import riskastar
 
 __all__ = [
+    "BorderlandOutcome",
+    "DubinsPath",
+    "DubinsSmoothing",
     "EdgeWeights",
     "GoalBlocked",
+    "GridPathState",
     "InvalidParameter",
     "NavigationError",
     "NoPathFound",
@@ -53,16 +65,20 @@ __all__ = [
     "PlannerRegistry",
     "PlannerTimedOut",
     "PlanningProblem",
+    "RepairReport",
     "RiskNormalisation",
     "RiskProfile",
     "StartBlocked",
     "UnknownPlanner",
     "astar_length",
+    "borderland_repair",
     "cell_to_local_m",
     "check_endpoints",
     "default_registry",
+    "dubins_shortest",
     "failure_result",
     "grid_search",
+    "initial_state",
     "local_m_to_cell",
     "path_cost",
     "path_is_valid",
@@ -73,5 +89,6 @@ __all__ = [
     "risk_cost_grid",
     "riskastar",
     "segment_cost",
+    "smooth_path",
     "success_result",
 ]

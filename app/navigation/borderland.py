@@ -118,9 +118,16 @@ def _search_in(
     grid: FloatArray, win: tuple[int, int, int, int], a: tuple[int, int], b: tuple[int, int], k: float,
     deadline_s: float,
     counter: list[int],
+    block: NDArray[np.bool_] | None = None,
 ) -> tuple[IntArray, int] | None:
+    """riskA* from a to b inside the window; cells of ``block`` (except a and b) are forbidden."""
     r0, c0, r1, c1 = win
     sub = grid[r0:r1, c0:c1]
+    if block is not None:
+        sub = sub.copy()
+        sub[block[r0:r1, c0:c1]] = 1.0
+        sub[a[0] - r0, a[1] - c0] = grid[a]
+        sub[b[0] - r0, b[1] - c0] = grid[b]
     try:
         out = grid_search(sub, (a[0] - r0, a[1] - c0), (b[0] - r0, b[1] - c0), k=k, deadline_s=deadline_s)
     except NoPathFound:
@@ -297,14 +304,10 @@ def borderland_repair(
                 prefix = found[0]
                 src = esc
                 boxes.append((*esc, *esc))
-        blocked = rc.copy()
-        blocked[diff] = 1.0
-        blocked[src] = rc[src]
-        blocked[exit_] = rc[exit_]
         seg_new: IntArray | None = None
-        for m in (margin, 4 * margin):  # l. 13
+        for m in (margin, 4 * margin):  # l. 13: changed cells forbidden
             win = _window(boxes, rc.shape, m)
-            found = _search_in(blocked, win, src, exit_, state.k, remaining(), counter)
+            found = _search_in(rc, win, src, exit_, state.k, remaining(), counter, diff)
             if found is not None:
                 seg_new = found[0]
                 break
@@ -313,14 +316,12 @@ def borderland_repair(
                 case = "reduce" if bool(np.all(rc[seg_cells[:, 0], seg_cells[:, 1]] < 1.0)) else "no-fly"
             win = _window(boxes, rc.shape, 4 * margin)
             if case == "reduce":  # l. 15-16: erode the changed area until a segment exists
-                red = diff.copy()
+                r0, c0, r1, c1 = win
+                red = np.zeros_like(diff)
+                red[r0:r1, c0:c1] = diff[r0:r1, c0:c1]
                 while seg_new is None and red.any():
-                    red = ndimage.binary_erosion(red, structure=_EIGHT)
-                    g2 = rc.copy()
-                    g2[red] = 1.0
-                    g2[src] = rc[src]
-                    g2[exit_] = rc[exit_]
-                    found = _search_in(g2, win, src, exit_, state.k, remaining(), counter)
+                    red[r0:r1, c0:c1] = ndimage.binary_erosion(red[r0:r1, c0:c1], structure=_EIGHT)
+                    found = _search_in(rc, win, src, exit_, state.k, remaining(), counter, red)
                     seg_new = None if found is None else found[0]
             if seg_new is None:  # l. 17-18: around no-fly areas on R, growing windows, then the whole map
                 m = 4 * margin

@@ -36,6 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -109,6 +110,22 @@ def local_m_to_cell(xy_m: NDArray[Any], cell_size_m: float, n_rows: int) -> Floa
 # ---------------------------------------------------------------------------------------------------------
 # risk cost normalisation (§4.3.1)
 # ---------------------------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _normalise_kernel(R: Any, out: Any, elos: float, r_min: float, log: bool, decades: float) -> None:
+    """One pass over the grid: r_c in [r_min, 1), forbidden (NaN, < 0, >= ELOS) exactly 1."""
+    top = np.nextafter(1.0, 0.0)  # a flyable cell never reaches 1 by rounding
+    floor = elos * 10.0 ** (-decades)
+    for i in range(R.size):
+        r = R[i]
+        if r >= 0.0 and r < elos:  # False for NaN
+            frac = r / elos
+            if log:
+                frac = 0.0 if r <= floor else min(math.log10(r / floor) / decades, 1.0)
+            out[i] = min(r_min + (1.0 - r_min) * frac, top)
+        else:
+            out[i] = 1.0
+
+
 @dataclass(frozen=True)
 class RiskNormalisation:
     """How the risk per hour R becomes the risk cost r_c in (0, 1] of §4.3.1.
@@ -145,19 +162,12 @@ class RiskNormalisation:
         >>> RiskNormalisation().apply(np.array([0.0, 5e-7, 1e-6, -1.0]), 1e-6).tolist()
         [0.1, 0.55, 1.0, 1.0]
         """
-        R = np.asarray(risk_per_h, dtype=np.float64)
-        flyable = np.isfinite(R) & (R >= 0.0) & (elos_per_h > R)
-        Rf = np.where(flyable, R, 0.0)
-        if self.method == "linear":
-            frac = Rf / elos_per_h
-        else:
-            floor = elos_per_h * 10.0 ** (-self.decades)
-            with np.errstate(divide="ignore"):
-                frac = np.clip(np.log10(np.maximum(Rf, 1e-300) / floor) / self.decades, 0.0, 1.0)
-        rc = self.r_min + (1.0 - self.r_min) * frac
-        # a flyable cell never reaches 1 (rounding just below the ELOS)
-        rc = np.minimum(rc, np.nextafter(1.0, 0.0))
-        return np.where(flyable, rc, 1.0)
+        R = np.ascontiguousarray(risk_per_h, dtype=np.float64)
+        out = np.empty_like(R)
+        _normalise_kernel(
+            R.reshape(-1), out.reshape(-1), float(elos_per_h), self.r_min, self.method == "log", self.decades
+        )
+        return out
 
 
 # ---------------------------------------------------------------------------------------------------------
