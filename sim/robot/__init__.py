@@ -14,7 +14,16 @@ from sim.robot.base import (
     wrap_angle,
 )
 from sim.robot.lidar import LaserScan, Lidar, LidarConfig, cast_rays_circles, cast_rays_grid
-from sim.robot.localisation import LocalisationParams, OdometryCorrectedLocalisation, compose, relative
+from sim.robot.localisation import (
+    LikelihoodField,
+    LocalisationParams,
+    OdometryCorrectedLocalisation,
+    ScanMatchLocalisation,
+    ScanMatchParams,
+    compose,
+    match_scan,
+    relative,
+)
 from sim.robot.maps import (
     CellClass,
     MapFormatError,
@@ -45,6 +54,7 @@ __all__ = [
     "LaserScan",
     "Lidar",
     "LidarConfig",
+    "LikelihoodField",
     "LocalisationParams",
     "MapFormatError",
     "MapMetadata",
@@ -58,6 +68,8 @@ __all__ = [
     "RigidTransform2D",
     "RobotObservation",
     "RobotWorld",
+    "ScanMatchLocalisation",
+    "ScanMatchParams",
     "SocialForceCrowd",
     "SocialForceParams",
     "WallField",
@@ -71,6 +83,7 @@ __all__ = [
     "integrate_unicycle",
     "load_map",
     "load_pedestrians",
+    "match_scan",
     "odometry_deltas",
     "parse_eth_ucy",
     "parse_map_yaml",

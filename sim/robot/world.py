@@ -2,9 +2,9 @@
 
 One :meth:`RobotWorld.step` (period ``dt_s``): the velocity command goes to the base, the base integrates,
 the people move (replayed data at the new time, or social-force agents that see the robot's *previous*
-pose and velocity), collisions are checked at the new poses, the localisation takes the new odometry,
-and the lidar scans from the new true pose. Collisions are reported, not resolved: the robot keeps moving
-(metrics count them; a caller that wants a bumper can stop the base on ``collided``).
+pose and velocity), the lidar scans from the new true pose, the localisation takes the new odometry (and
+the scan), and collisions are checked at the new poses. Collisions are reported, not resolved: the robot
+keeps moving (metrics count them; a caller that wants a bumper can stop the base on ``collided``).
 
 Collision geometry: the robot is a disc of ``robot_radius_m``; it hits a wall when the disc intersects an
 occupied cell square (exact disc-square test, unknown cells count if ``unknown_is_obstacle``), and a person
@@ -21,7 +21,12 @@ from numpy.typing import NDArray
 
 from sim.robot.base import DiffDriveBase, Pose2D
 from sim.robot.lidar import LaserScan, Lidar
-from sim.robot.localisation import LocalisationParams, OdometryCorrectedLocalisation
+from sim.robot.localisation import (
+    LocalisationParams,
+    OdometryCorrectedLocalisation,
+    ScanMatchLocalisation,
+    ScanMatchParams,
+)
 from sim.robot.maps import OccupancyGrid
 from sim.robot.people import PedestrianReplay, PeopleState
 from sim.robot.social_force import SocialForceCrowd
@@ -104,8 +109,9 @@ class RobotWorld:
         Randomness for lidar noise and localisation fixes.
     people : PedestrianReplay | SocialForceCrowd | None
         Replayed or simulated people (None: nobody).
-    localisation : LocalisationParams
-        Parameters of :class:`~sim.robot.localisation.OdometryCorrectedLocalisation`.
+    localisation : LocalisationParams | ScanMatchParams
+        :class:`~sim.robot.localisation.OdometryCorrectedLocalisation` (periodic noisy fixes of the truth)
+        or, with ``ScanMatchParams``, :class:`~sim.robot.localisation.ScanMatchLocalisation` (sensors only).
     robot_radius_m : float
         Robot disc radius for collisions and for the people's robot avoidance.
     dt_s : float
@@ -127,7 +133,8 @@ class RobotWorld:
 
     def __init__(self, grid: OccupancyGrid, base: DiffDriveBase, lidar: Lidar, rng: np.random.Generator,
                  people: PedestrianReplay | SocialForceCrowd | None = None,
-                 localisation: LocalisationParams = LocalisationParams(), robot_radius_m: float = 0.3,
+                 localisation: LocalisationParams | ScanMatchParams = LocalisationParams(),
+                 robot_radius_m: float = 0.3,
                  dt_s: float = 0.1, unknown_is_obstacle: bool = False, t0_s: float = 0.0) -> None:
         if not dt_s > 0.0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
@@ -140,7 +147,13 @@ class RobotWorld:
         self.unknown_is_obstacle = unknown_is_obstacle
         self.rng = rng
         self.time_s = float(t0_s)
-        self.localisation = OdometryCorrectedLocalisation(base.pose, base.odom_pose, localisation, rng, t0_s)
+        self.localisation: OdometryCorrectedLocalisation | ScanMatchLocalisation
+        if isinstance(localisation, ScanMatchParams):
+            self.localisation = ScanMatchLocalisation(grid, base.pose, base.odom_pose, localisation,
+                                                      mount_x_m=lidar.config.mount_x_m)
+        else:
+            self.localisation = OdometryCorrectedLocalisation(base.pose, base.odom_pose, localisation, rng,
+                                                              t0_s)
         self.collision_count = 0
 
     def people_state(self) -> PeopleState:
@@ -157,13 +170,16 @@ class RobotWorld:
         self.localisation.reset(pose, self.base.odom_pose, self.time_s)
 
     def observe(self) -> RobotObservation:
-        """Observation at the current state without stepping."""
-        return self._observation(self.people_state())
+        """Observation at the current state without stepping (a fresh scan; no localisation update)."""
+        people = self.people_state()
+        return self._observation(people, self._scan(people))
 
-    def _observation(self, people: PeopleState) -> RobotObservation:
-        pose = self.base.pose
-        scan = self.lidar.scan(self.grid, pose, self.rng, people_xy_m=people.xy_m,
+    def _scan(self, people: PeopleState) -> LaserScan:
+        return self.lidar.scan(self.grid, self.base.pose, self.rng, people_xy_m=people.xy_m,
                                people_radius_m=people.radius_m)
+
+    def _observation(self, people: PeopleState, scan: LaserScan) -> RobotObservation:
+        pose = self.base.pose
         wall = disc_hits_cells(self.grid, pose.x_m, pose.y_m, self.robot_radius_m, self.unknown_is_obstacle)
         if people.ids.size:
             gap = np.hypot(people.xy_m[:, 0] - pose.x_m, people.xy_m[:, 1] - pose.y_m) - \
@@ -187,8 +203,11 @@ class RobotWorld:
             rv = np.array([v_prev * math.cos(prev_pose.theta_rad), v_prev * math.sin(prev_pose.theta_rad)])
             self.people.step(self.dt_s, robot_xy=np.array([prev_pose.x_m, prev_pose.y_m]), robot_vel=rv,
                              robot_radius_m=self.robot_radius_m)
-        self.localisation.update(self.time_s, self.base.odom_pose, self.base.pose)
-        obs = self._observation(self.people_state())
+        people = self.people_state()
+        scan = self._scan(people)
+        self.localisation.update(self.time_s, self.base.odom_pose, self.base.pose, scan.ranges_m,
+                                 scan.angles_rad)
+        obs = self._observation(people, scan)
         if obs.collided:
             self.collision_count += 1
         return obs

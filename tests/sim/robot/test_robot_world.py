@@ -120,3 +120,39 @@ def test_world_with_replayed_people_on_a_real_map(shared_data):
     assert np.allclose(obs.people.xy_m, expected.xy_m)
     assert obs.scan.ranges_m.shape == (541,)
     assert obs.true_pose.x_m == pytest.approx(3.0 + 0.3 * 2.0 - 0.5 * 0.3 * 0.6, abs=1e-9)  # 0.6 s ramp
+
+
+def _wander(world, steps):
+    """Drive forward, turning in place when the front sector sees something within 1 m; return errors."""
+    obs = world.observe()
+    errs = []
+    for _ in range(steps):
+        front = obs.scan.ranges_m[240:300]
+        close = np.min(np.where(np.isfinite(front), front, 30.0)) < 1.0
+        obs = world.step(0.0 if close else 0.3, 0.5 if close else 0.05)
+        e, t = obs.pose_estimate, obs.true_pose
+        errs.append(math.hypot(e.x_m - t.x_m, e.y_m - t.y_m))
+    return np.array(errs), obs
+
+
+def test_scan_matching_localisation_keeps_the_error_bounded_on_a_real_map(shared_data):
+    from sim.robot.localisation import ScanMatchParams
+
+    grid = load_map(shared_data / "maps" / "g4s_office" / "g4s_y2.yaml")
+    rows, cols = np.nonzero(grid.free & (grid.distance_to_occupied_m > 1.0))
+    x, y = (float(v) for v in grid.cell_to_world(rows[rows.size // 2], cols[rows.size // 2]))
+    noise = (0.05, 0.02, 0.05, 0.02)
+    results = {}
+    for name, params in (("odometry", LocalisationParams(period_s=1e9)), ("scan", ScanMatchParams())):
+        base = DiffDriveBase(Pose2D(x, y, 0.0), odom_noise=noise, rng=np.random.default_rng(1))
+        world = RobotWorld(grid, base, Lidar(LidarConfig(noise_std_m=0.01)), np.random.default_rng(2),
+                           localisation=params)
+        # start the estimate 0.12 m and 3 deg off: scan matching must pull it in
+        world.localisation.reset(Pose2D(x + 0.1, y - 0.07, math.radians(3)), base.odom_pose, 0.0)
+        errs, _ = _wander(world, 150)
+        results[name] = errs
+        assert world.collision_count == 0
+    assert results["scan"][5:].max() < 0.1  # within two cells once converged
+    assert np.median(results["scan"][5:]) < 0.04
+    # dead reckoning keeps the initial 0.12 m offset and adds drift
+    assert np.median(results["odometry"]) > 2.5 * np.median(results["scan"][5:])
