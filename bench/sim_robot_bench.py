@@ -13,6 +13,7 @@ import numpy as np
 
 from sim.robot.base import DiffDriveBase, Pose2D
 from sim.robot.lidar import Lidar, cast_rays_grid, cast_rays_grid_reference
+from sim.robot.localisation import ScanMatchParams
 from sim.robot.maps import load_map
 from sim.robot.social_force import (
     SocialForceCrowd,
@@ -92,6 +93,11 @@ def bench_world() -> None:
     t = _time(lambda: world.step(0.2, 0.1), 100)
     print(f"world step (g4s map, 10 social-force people, 541-beam scan, dt 0.1 s): {t * 1e3:.2f} ms "
           f"= {0.1 / t:.0f}x real time")
+    world_sm = RobotWorld(grid, DiffDriveBase(Pose2D(8.0, 9.0, 0.0)), Lidar(), np.random.default_rng(3),
+                          localisation=ScanMatchParams())
+    t_sm = _time(lambda: world_sm.step(0.2, 0.1), 50)
+    print(f"world step with scan-matching localisation (no people): {t_sm * 1e3:.2f} ms "
+          f"= {0.1 / t_sm:.0f}x real time")
 
 
 if __name__ == "__main__":
