@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
@@ -118,13 +119,171 @@ def _window(geometry: MapGeometry, bounds: FloatArray) -> tuple[NDArray[np.int64
     return r0, r1, c0, c1
 
 
+# ---------------------------------------------------------------------- compiled clipping kernel
+@numba.njit(cache=False, nogil=True)
+def _clip_ring_area(
+    xs: FloatArray,
+    ys: FloatArray,
+    start: int,
+    n: int,
+    xmin: float,
+    ymin: float,
+    xmax: float,
+    ymax: float,
+    ax: FloatArray,
+    ay: FloatArray,
+    bx: FloatArray,
+    by: FloatArray,
+) -> float:  # pragma: no cover - compiled
+    """|area| of (ring ∩ rectangle) by Sutherland-Hodgman clipping of the ring (any simple ring,
+    convex or not: the clipped ring may hold zero-width bridges, its shoelace area is exact)."""
+    m = n
+    for i in range(n):
+        ax[i] = xs[start + i]
+        ay[i] = ys[start + i]
+    for edge in range(4):
+        if m == 0:
+            return 0.0
+        k = 0
+        px = ax[m - 1]
+        py = ay[m - 1]
+        if edge == 0:
+            pin = px >= xmin
+        elif edge == 1:
+            pin = px <= xmax
+        elif edge == 2:
+            pin = py >= ymin
+        else:
+            pin = py <= ymax
+        for i in range(m):
+            cx = ax[i]
+            cy = ay[i]
+            if edge == 0:
+                cin = cx >= xmin
+            elif edge == 1:
+                cin = cx <= xmax
+            elif edge == 2:
+                cin = cy >= ymin
+            else:
+                cin = cy <= ymax
+            if cin != pin:
+                if edge <= 1:
+                    X = xmin if edge == 0 else xmax
+                    t = (X - px) / (cx - px)
+                    bx[k] = X
+                    by[k] = py + t * (cy - py)
+                else:
+                    Y = ymin if edge == 2 else ymax
+                    t = (Y - py) / (cy - py)
+                    bx[k] = px + t * (cx - px)
+                    by[k] = Y
+                k += 1
+            if cin:
+                bx[k] = cx
+                by[k] = cy
+                k += 1
+            px = cx
+            py = cy
+            pin = cin
+        for i in range(k):
+            ax[i] = bx[i]
+            ay[i] = by[i]
+        m = k
+    if m < 3:
+        return 0.0
+    acc = 0.0
+    for i in range(m):
+        j = i + 1 if i + 1 < m else 0
+        acc += ax[i] * ay[j] - ax[j] * ay[i]
+    return abs(0.5 * acc)
+
+
+@numba.njit(cache=False, nogil=True)
+def _pair_areas(
+    xs: FloatArray,
+    ys: FloatArray,
+    ring_start: NDArray[np.int64],
+    ring_len: NDArray[np.int64],
+    ring_sign: FloatArray,
+    geom_first_ring: NDArray[np.int64],
+    geom_end_ring: NDArray[np.int64],
+    pair_geom: NDArray[np.int64],
+    x0: FloatArray,
+    y0: FloatArray,
+    cs: float,
+    cap: int,
+) -> FloatArray:  # pragma: no cover - compiled
+    out = np.zeros(pair_geom.size)
+    ax = np.empty(cap)
+    ay = np.empty(cap)
+    bx = np.empty(cap)
+    by = np.empty(cap)
+    for p in range(pair_geom.size):
+        g = pair_geom[p]
+        a = 0.0
+        for r in range(geom_first_ring[g], geom_end_ring[g]):
+            a += ring_sign[r] * _clip_ring_area(
+                xs, ys, ring_start[r], ring_len[r], x0[p], y0[p], x0[p] + cs, y0[p] + cs, ax, ay, bx, by
+            )
+        out[p] = a if a > 0.0 else 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class _Rings:
+    xs: FloatArray
+    ys: FloatArray
+    ring_start: NDArray[np.int64]
+    ring_len: NDArray[np.int64]
+    ring_sign: FloatArray
+    geom_first_ring: NDArray[np.int64]
+    geom_end_ring: NDArray[np.int64]
+    cap: int
+
+
+def _flatten_rings(polys: NDArray[Any]) -> _Rings:
+    """Rings of (Multi)Polygons as flat coordinate arrays; exterior rings +1, holes -1."""
+    parts, part_geom = shapely.get_parts(polys, return_index=True)
+    rings, ring_part = shapely.get_rings(parts, return_index=True)
+    coords, coord_ring = shapely.get_coordinates(rings, return_index=True)
+    nr = rings.size
+    counts = np.bincount(coord_ring, minlength=nr).astype(np.int64)
+    starts = (np.cumsum(counts) - counts).astype(np.int64)
+    first_of_part = np.ones(nr, dtype=bool)
+    first_of_part[1:] = ring_part[1:] != ring_part[:-1]
+    ring_geom = part_geom[ring_part]
+    first = np.full(polys.size, 0, dtype=np.int64)
+    end = np.full(polys.size, 0, dtype=np.int64)
+    if nr:
+        gi = np.arange(polys.size)
+        first = np.searchsorted(ring_geom, gi, side="left").astype(np.int64)
+        end = np.searchsorted(ring_geom, gi, side="right").astype(np.int64)
+    ring_len = np.maximum(counts - 1, 0)  # drop the closing vertex
+    cap = int(16 * (ring_len.max() + 4)) if nr else 16
+    return _Rings(
+        np.ascontiguousarray(coords[:, 0], dtype=np.float64),
+        np.ascontiguousarray(coords[:, 1], dtype=np.float64),
+        starts,
+        ring_len.astype(np.int64),
+        np.where(first_of_part, 1.0, -1.0),
+        first,
+        end,
+        cap,
+    )
+
+
 def polygon_cell_overlaps(
-    geometry: MapGeometry, polygons_enu: Sequence[BaseGeometry] | NDArray[Any]
+    geometry: MapGeometry,
+    polygons_enu: Sequence[BaseGeometry] | NDArray[Any],
+    *,
+    method: Literal["compiled", "shapely"] = "compiled",
 ) -> CellOverlaps:
     """Intersection area of every polygon with every cell it touches (vectorised shapely 2).
 
-    Candidate cells come from each polygon's bounding-box window; cells whose box lies inside the
-    (prepared) polygon get the full cell area, only boundary cells are intersected exactly.
+    Candidate cells come from each polygon's bounding-box window. ``method="compiled"`` (default)
+    clips every polygon ring against each candidate cell with a numba Sutherland-Hodgman kernel;
+    ``"shapely"`` gives cells inside the prepared polygon the full cell area and intersects only the
+    boundary cells with GEOS. Both are exact (to rounding) for valid polygons.
 
     Parameters
     ----------
@@ -163,7 +322,12 @@ def polygon_cell_overlaps(
     counts = nr * nc
     keep = counts > 0
     idx, r0, c0, nc, counts = idx[keep], r0[keep], c0[keep], nc[keep], counts[keep]
-    shapely.prepare(polys[idx])
+    if method == "shapely":
+        shapely.prepare(polys[idx])
+    elif method == "compiled":
+        rings = _flatten_rings(polys[idx])
+    else:
+        raise MapInputError("method", f"must be 'compiled' or 'shapely', got {method!r}")
     total = int(counts.sum())
     starts = np.cumsum(counts) - counts
     cs = geometry.cell_size_m
@@ -180,14 +344,30 @@ def polygon_cell_overlaps(
         cc = c0[k] + off % nc[k]
         x0 = w + cc * cs
         y1 = n - rr * cs
-        boxes = shapely.box(x0, y1 - cs, x0 + cs, y1)
-        pg = polys[idx[k]]
-        area = np.zeros(hi - lo, dtype=np.float64)
-        inside = shapely.contains_properly(pg, boxes)
-        area[inside] = cs * cs
-        edge = ~inside & shapely.intersects(pg, boxes)
-        if edge.any():
-            area[edge] = shapely.area(shapely.intersection(pg[edge], boxes[edge]))
+        if method == "compiled":
+            area = _pair_areas(
+                rings.xs,
+                rings.ys,
+                rings.ring_start,
+                rings.ring_len,
+                rings.ring_sign,
+                rings.geom_first_ring,
+                rings.geom_end_ring,
+                k.astype(np.int64),
+                x0.astype(np.float64),
+                (y1 - cs).astype(np.float64),
+                float(cs),
+                rings.cap,
+            )
+        else:
+            boxes = shapely.box(x0, y1 - cs, x0 + cs, y1)
+            pg = polys[idx[k]]
+            area = np.zeros(hi - lo, dtype=np.float64)
+            inside = shapely.contains_properly(pg, boxes)
+            area[inside] = cs * cs
+            edge = ~inside & shapely.intersects(pg, boxes)
+            if edge.any():
+                area[edge] = shapely.area(shapely.intersection(pg[edge], boxes[edge]))
         pos = area > 1e-12 * cs * cs
         out_p.append(idx[k][pos])
         out_r.append(rr[pos])
@@ -443,18 +623,71 @@ def obstacle_layer(
 
 # ---------------------------------------------------------------------- dasymetric population
 _RESIDENTIAL = frozenset(
-    {"apartments", "residential", "house", "detached", "semidetached_house", "terrace", "dormitory",
-     "bungalow", "farm", "houseboat"}
+    {
+        "apartments",
+        "residential",
+        "house",
+        "detached",
+        "semidetached_house",
+        "terrace",
+        "dormitory",
+        "bungalow",
+        "farm",
+        "houseboat",
+    }
 )
 _WORKPLACE = frozenset(
-    {"office", "commercial", "retail", "industrial", "warehouse", "public", "civic", "government",
-     "school", "university", "college", "kindergarten", "hospital", "hotel", "train_station",
-     "transportation", "church", "cathedral", "chapel", "museum", "theatre", "sports_hall",
-     "supermarket", "manufacture", "bank", "parliament", "townhall", "library"}
+    {
+        "office",
+        "commercial",
+        "retail",
+        "industrial",
+        "warehouse",
+        "public",
+        "civic",
+        "government",
+        "school",
+        "university",
+        "college",
+        "kindergarten",
+        "hospital",
+        "hotel",
+        "train_station",
+        "transportation",
+        "church",
+        "cathedral",
+        "chapel",
+        "museum",
+        "theatre",
+        "sports_hall",
+        "supermarket",
+        "manufacture",
+        "bank",
+        "parliament",
+        "townhall",
+        "library",
+    }
 )
 _NON_HABITABLE = frozenset(
-    {"roof", "shed", "garage", "garages", "carport", "kiosk", "hut", "bunker", "ruins", "service",
-     "transformer_tower", "construction", "toilets", "bridge", "container", "tent", "parking"}
+    {
+        "roof",
+        "shed",
+        "garage",
+        "garages",
+        "carport",
+        "kiosk",
+        "hut",
+        "bunker",
+        "ruins",
+        "service",
+        "transformer_tower",
+        "construction",
+        "toilets",
+        "bridge",
+        "container",
+        "tent",
+        "parking",
+    }
 )
 
 
@@ -508,8 +741,12 @@ class DasymetricParams:
     default_levels: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("floor_area_per_resident_m2", "floor_area_per_worker_m2", "storey_height_m",
-                     "default_levels"):
+        for name in (
+            "floor_area_per_resident_m2",
+            "floor_area_per_worker_m2",
+            "storey_height_m",
+            "default_levels",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise MapInputError(name, f"must be > 0, got {v!r}")
@@ -592,10 +829,58 @@ class DayProfile:
 #: ~40% at home 9-16 h; workplaces ~3% occupied at night, ~95% in office hours with a lunch dip.
 #: Shapes follow typical time-use surveys (Eurostat HETUS): replace with local data when available.
 DEFAULT_DAY_PROFILE = DayProfile(
-    resident_share=(0.95, 0.95, 0.95, 0.95, 0.95, 0.95, 0.9, 0.8, 0.55, 0.4, 0.4, 0.4,
-                    0.42, 0.4, 0.4, 0.4, 0.45, 0.55, 0.7, 0.8, 0.85, 0.88, 0.92, 0.95),
-    workplace_share=(0.03, 0.03, 0.03, 0.03, 0.03, 0.03, 0.08, 0.2, 0.6, 0.9, 0.95, 0.95,
-                     0.8, 0.9, 0.95, 0.95, 0.85, 0.6, 0.3, 0.15, 0.08, 0.05, 0.04, 0.03),
+    resident_share=(
+        0.95,
+        0.95,
+        0.95,
+        0.95,
+        0.95,
+        0.95,
+        0.9,
+        0.8,
+        0.55,
+        0.4,
+        0.4,
+        0.4,
+        0.42,
+        0.4,
+        0.4,
+        0.4,
+        0.45,
+        0.55,
+        0.7,
+        0.8,
+        0.85,
+        0.88,
+        0.92,
+        0.95,
+    ),
+    workplace_share=(
+        0.03,
+        0.03,
+        0.03,
+        0.03,
+        0.03,
+        0.03,
+        0.08,
+        0.2,
+        0.6,
+        0.9,
+        0.95,
+        0.95,
+        0.8,
+        0.9,
+        0.95,
+        0.95,
+        0.85,
+        0.6,
+        0.3,
+        0.15,
+        0.08,
+        0.05,
+        0.04,
+        0.03,
+    ),
 )
 
 
@@ -635,18 +920,39 @@ def population_at_hour(
 #: canopy) and built-up land use (streets with parked vehicles, low structures) -> 5.
 SHELTERING_BY_TAG: Mapping[tuple[str, str], float] = MappingProxyType(
     {
-        ("landuse", "grass"): 0.0, ("landuse", "meadow"): 0.0, ("landuse", "farmland"): 0.0,
-        ("landuse", "railway"): 0.0, ("landuse", "basin"): 0.0, ("landuse", "reservoir"): 0.0,
-        ("landuse", "brownfield"): 0.0, ("landuse", "construction"): 2.5,
-        ("leisure", "pitch"): 0.0, ("leisure", "playground"): 2.5, ("leisure", "park"): 2.5,
-        ("leisure", "garden"): 2.5, ("leisure", "track"): 0.0, ("leisure", "stadium"): 0.0,
-        ("natural", "water"): 0.0, ("natural", "bay"): 0.0, ("natural", "wetland"): 0.0,
-        ("natural", "bare_rock"): 0.0, ("natural", "scree"): 0.0, ("natural", "beach"): 0.0,
-        ("natural", "sand"): 0.0, ("natural", "heath"): 0.0, ("natural", "grassland"): 0.0,
-        ("natural", "scrub"): 2.5, ("natural", "tree"): 2.5, ("natural", "tree_row"): 2.5,
-        ("natural", "wood"): 5.0, ("landuse", "forest"): 5.0,
-        ("landuse", "residential"): 5.0, ("landuse", "commercial"): 5.0, ("landuse", "retail"): 5.0,
-        ("landuse", "civil"): 5.0, ("landuse", "industrial"): 5.0,
+        ("landuse", "grass"): 0.0,
+        ("landuse", "meadow"): 0.0,
+        ("landuse", "farmland"): 0.0,
+        ("landuse", "railway"): 0.0,
+        ("landuse", "basin"): 0.0,
+        ("landuse", "reservoir"): 0.0,
+        ("landuse", "brownfield"): 0.0,
+        ("landuse", "construction"): 2.5,
+        ("leisure", "pitch"): 0.0,
+        ("leisure", "playground"): 2.5,
+        ("leisure", "park"): 2.5,
+        ("leisure", "garden"): 2.5,
+        ("leisure", "track"): 0.0,
+        ("leisure", "stadium"): 0.0,
+        ("natural", "water"): 0.0,
+        ("natural", "bay"): 0.0,
+        ("natural", "wetland"): 0.0,
+        ("natural", "bare_rock"): 0.0,
+        ("natural", "scree"): 0.0,
+        ("natural", "beach"): 0.0,
+        ("natural", "sand"): 0.0,
+        ("natural", "heath"): 0.0,
+        ("natural", "grassland"): 0.0,
+        ("natural", "scrub"): 2.5,
+        ("natural", "tree"): 2.5,
+        ("natural", "tree_row"): 2.5,
+        ("natural", "wood"): 5.0,
+        ("landuse", "forest"): 5.0,
+        ("landuse", "residential"): 5.0,
+        ("landuse", "commercial"): 5.0,
+        ("landuse", "retail"): 5.0,
+        ("landuse", "civil"): 5.0,
+        ("landuse", "industrial"): 5.0,
     }
 )
 _INDUSTRIAL_BUILDINGS = frozenset({"industrial", "warehouse", "manufacture", "factory", "hangar"})
@@ -796,7 +1102,8 @@ def no_fly_layer(
         raise MapInputError("altitude_agl_m", "must be finite")
     out = np.zeros(geometry.shape, dtype=np.float64)
     active = [
-        z for z in zones
+        z
+        for z in zones
         if z.restriction != "NO_RESTRICTION"
         and z.identifier not in authorised_zone_ids
         and z.is_active(altitude_agl_m, ground_elevation_m)
@@ -971,8 +1278,16 @@ class Layers:
         src = dict(self.sources)
         if source:
             src["population_density_ppl_per_m2"] = source
-        return Layers(self.geometry, population_density_ppl_per_m2, self.obstacle_height_m,
-                      self.sheltering, self.no_fly, self.coverage, self.altitude_agl_m, src)
+        return Layers(
+            self.geometry,
+            population_density_ppl_per_m2,
+            self.obstacle_height_m,
+            self.sheltering,
+            self.no_fly,
+            self.coverage,
+            self.altitude_agl_m,
+            src,
+        )
 
 
 def map_version_id(arrays: Mapping[str, ArrayLike], params: Mapping[str, Any] | None = None) -> str:

@@ -52,9 +52,16 @@ def _random_polygons(rng: np.random.Generator, n: int) -> list[shapely.Polygon |
     return out
 
 
-def test_overlaps_match_plain_reference() -> None:
+@pytest.mark.parametrize("method", ["compiled", "shapely"])
+def test_overlaps_match_plain_reference(method: str) -> None:
     polys = _random_polygons(np.random.default_rng(0), 25)
-    ov = polygon_cell_overlaps(G, polys)
+    # a concave polygon (a U) with a hole in one arm, and a polygon larger than the map
+    u = shapely.Polygon(
+        [(-40, -30), (40, -30), (40, 30), (20, 30), (20, -10), (-20, -10), (-20, 30), (-40, 30)],
+        holes=[[(-35, 0), (-25, 0), (-25, 20), (-35, 20)]],
+    )
+    polys += [u, shapely.box(-500, -500, 500, 500)]
+    ov = polygon_cell_overlaps(G, polys, method=method)  # type: ignore[arg-type]
     ref = polygon_cell_overlaps_reference(G, polys)
     rows = zip(ov.poly_index, ov.row, ov.col, ov.area_m2, strict=True)
     got = {(int(p), int(r), int(c)): float(a) for p, r, c, a in rows}
@@ -63,9 +70,10 @@ def test_overlaps_match_plain_reference() -> None:
         assert got[k] == pytest.approx(a, rel=1e-9, abs=1e-9)
 
 
-def test_overlaps_sum_to_clipped_polygon_area() -> None:
+@pytest.mark.parametrize("method", ["compiled", "shapely"])
+def test_overlaps_sum_to_clipped_polygon_area(method: str) -> None:
     polys = _random_polygons(np.random.default_rng(1), 40)
-    ov = polygon_cell_overlaps(G, polys)
+    ov = polygon_cell_overlaps(G, polys, method=method)  # type: ignore[arg-type]
     per_poly = np.bincount(ov.poly_index, weights=ov.area_m2, minlength=len(polys))
     fp = G.footprint_enu()
     expected = np.array([p.intersection(fp).area for p in polys])
@@ -83,8 +91,11 @@ def test_coverage_fraction_equals_union_area() -> None:
 def test_area_weighted_density_conserves_people() -> None:
     # a 20 m census grid shifted and rotated against the 7 m map grid
     rng = np.random.default_rng(3)
-    cells = [affinity.rotate(shapely.box(x, y, x + 20, y + 20), 17, origin=(0, 0))
-             for x in range(-80, 80, 20) for y in range(-80, 80, 20)]
+    cells = [
+        affinity.rotate(shapely.box(x, y, x + 20, y + 20), 17, origin=(0, 0))
+        for x in range(-80, 80, 20)
+        for y in range(-80, 80, 20)
+    ]
     dens = rng.uniform(0, 0.05, len(cells))
     D = area_weighted_density(G, cells, dens)
     fp = G.footprint_enu()
@@ -127,8 +138,11 @@ def test_dasymetric_population_conserves_building_people() -> None:
     b1 = shapely.box(-30, -20, -10, 0)  # 400 m2
     b2 = affinity.rotate(shapely.box(0, 0, 20, 10), 30)  # 200 m2
     b3 = shapely.box(10, -30, 15, -25)  # roof: no people
-    tags = [{"building": "apartments", "building:levels": "5"}, {"building": "office", "height": "12"},
-            {"building": "roof"}]
+    tags = [
+        {"building": "apartments", "building:levels": "5"},
+        {"building": "office", "height": "12"},
+        {"building": "roof"},
+    ]
     p = DasymetricParams()
     res, work = dasymetric_population(G, [b1, b2, b3], tags, p)
     assert (res * G.cell_area_m2).sum() == pytest.approx(400 * 5 / 40.0)
@@ -207,10 +221,20 @@ def test_update_coverage_blends_reports() -> None:
 def test_layers_validation_names_field() -> None:
     z = np.zeros(G.shape)
     ok = Layers(G, z, z, z + 2.5, z, z + 5)
-    assert set(ok.arrays()) == {"population_density_ppl_per_m2", "obstacle_height_m", "sheltering",
-                                "no_fly", "coverage"}
-    for name, bad in [("sheltering", z + 11), ("no_fly", z + 1), ("coverage", z - 1),
-                      ("population_density_ppl_per_m2", np.zeros((2, 2))), ("obstacle_height_m", z * np.nan)]:
+    assert set(ok.arrays()) == {
+        "population_density_ppl_per_m2",
+        "obstacle_height_m",
+        "sheltering",
+        "no_fly",
+        "coverage",
+    }
+    for name, bad in [
+        ("sheltering", z + 11),
+        ("no_fly", z + 1),
+        ("coverage", z - 1),
+        ("population_density_ppl_per_m2", np.zeros((2, 2))),
+        ("obstacle_height_m", z * np.nan),
+    ]:
         kw = ok.arrays() | {name: bad}
         with pytest.raises(LayerShapeError) as ei:
             Layers(G, **kw)
@@ -227,9 +251,9 @@ def test_differential_map_4_10() -> None:
     rng = np.random.default_rng(5)
     prev = rng.uniform(0, 1e-6, (20, 20))
     cur = prev.copy()
-    cur[2:5, 3:6] *= 2.0      # risk up
-    cur[10, 10] = -1.0        # became forbidden
-    cur[11, 11] *= 0.5        # risk down
+    cur[2:5, 3:6] *= 2.0  # risk up
+    cur[10, 10] = -1.0  # became forbidden
+    cur[11, 11] *= 0.5  # risk down
     prev[0, 0] = cur[0, 0] = -1.0  # stays forbidden
     diff = differential_map(prev, cur)
     expected = np.zeros((20, 20), np.uint8)
@@ -244,6 +268,10 @@ def test_map_version_id_changes_with_any_input() -> None:
     assert base == map_version_id({"S": a["S"], "D": a["D"]}, {"altitude_m": 50})
     b = {"D": a["D"].copy(), "S": a["S"]}
     b["D"][1, 1] = 1e-9
-    ids = {base, map_version_id(b, {"altitude_m": 50}), map_version_id(a, {"altitude_m": 51}),
-           map_version_id({"D": a["D"].astype(np.float32), "S": a["S"]}, {"altitude_m": 50})}
+    ids = {
+        base,
+        map_version_id(b, {"altitude_m": 50}),
+        map_version_id(a, {"altitude_m": 51}),
+        map_version_id({"D": a["D"].astype(np.float32), "S": a["S"]}, {"altitude_m": 50}),
+    }
     assert len(ids) == 4
