@@ -113,12 +113,15 @@ def _obstacle_mask(
     return mask
 
 
-def obstacle_distance_m(mask: NDArray[np.bool_], resolution_m: float) -> NDArray[np.float64]:
+def obstacle_distance_m(
+    mask: NDArray[np.bool_], resolution_m: float, max_distance_m: float | None = None
+) -> NDArray[np.float64]:
     """Exact Euclidean distance (m) from each cell centre to the nearest obstacle cell centre.
 
     Separable exact transform: the distance along each column (running last/next obstacle row,
-    vectorised over columns), then ``min_j' (j - j')^2 + g(i, j')^2`` along each row, computed
-    in row blocks. ``inf`` everywhere when there is no obstacle.
+    vectorised over columns), then ``min_j' (j - j')^2 + g(i, j')^2`` along each row. With
+    ``max_distance_m`` the row pass only looks that far (the result is exact up to it and
+    ``>= max_distance_m`` beyond), which is all an inflation layer needs. ``inf`` where no obstacle.
 
     >>> m = np.zeros((1, 4), dtype=bool); m[0, 0] = True
     >>> obstacle_distance_m(m, 0.5).tolist()
@@ -128,16 +131,15 @@ def obstacle_distance_m(mask: NDArray[np.bool_], resolution_m: float) -> NDArray
     if not mask.any():
         return np.full((rows, cols), np.inf)
     idx = np.arange(rows, dtype=float)[:, None]
-    big = float(rows + cols) * 4.0
-    last = np.maximum.accumulate(np.where(mask, idx, -big), axis=0)
-    nxt = np.minimum.accumulate(np.where(mask, idx, 2.0 * big)[::-1], axis=0)[::-1]
-    g2 = np.minimum(idx - last, nxt - idx) ** 2  # squared column distance in cells
-    jj = np.arange(cols, dtype=float)
-    dj2 = (jj[:, None] - jj[None, :]) ** 2  # (j, j')
-    out = np.empty((rows, cols))
-    block = max(1, 2_000_000 // (cols * cols))
-    for r0 in range(0, rows, block):
-        out[r0 : r0 + block] = np.min(g2[r0 : r0 + block, None, :] + dj2[None, :, :], axis=2)
+    last = np.maximum.accumulate(np.where(mask, idx, -np.inf), axis=0)
+    nxt = np.minimum.accumulate(np.where(mask, idx, np.inf)[::-1], axis=0)[::-1]
+    g2 = np.minimum(idx - last, nxt - idx) ** 2  # squared column distance in cells (inf: none)
+    reach = cols - 1 if max_distance_m is None else min(cols - 1, math.floor(max_distance_m / resolution_m))
+    out = g2.copy()
+    for dj in range(1, reach + 1):
+        d2 = float(dj * dj)
+        np.minimum(out[:, dj:], g2[:, :-dj] + d2, out=out[:, dj:])
+        np.minimum(out[:, :-dj], g2[:, dj:] + d2, out=out[:, :-dj])
     return resolution_m * np.sqrt(out)
 
 
@@ -156,7 +158,7 @@ def build_costmap(
     0.0
     """
     mask = _obstacle_mask(origin_xy_m, shape, params, obstacle_points_xy_m, occupancy)
-    dist = obstacle_distance_m(mask, params.resolution_m)
+    dist = obstacle_distance_m(mask, params.resolution_m, params.inflation_radius_m)
     cost = np.where(mask, LETHAL, inflation_cost(np.where(np.isfinite(dist), dist, 1e9), params))
     return Costmap(cost=cost, origin_xy_m=(float(origin_xy_m[0]), float(origin_xy_m[1])),
                    resolution_m=params.resolution_m)

@@ -26,6 +26,11 @@ def test_distance_transform_matches_brute_force(density):
     ii, jj = np.mgrid[0:57, 0:83]
     ref = 0.05 * np.sqrt(((ii[..., None] - oi) ** 2 + (jj[..., None] - oj) ** 2).min(axis=-1))
     np.testing.assert_allclose(d, ref, atol=1e-12)
+    # windowed row pass: exact up to the window, never below it beyond
+    dw = obstacle_distance_m(mask, 0.05, max_distance_m=0.4)
+    near = ref <= 0.4 + 1e-12
+    np.testing.assert_allclose(dw[near], ref[near], atol=1e-12)
+    assert np.all(dw[~near] >= 0.4)
 
 
 def test_inflation_profile_is_ros_like_and_monotone():
