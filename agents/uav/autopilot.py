@@ -223,6 +223,7 @@ class Autopilot:
             "battery_v": math.nan, "autopilot": "generic",
         }
         self._home_amsl_m: float | None = None
+        self._home_known = threading.Event()  # home AMSL altitude known (HOME_POSITION or position)
         self._extended_landed_seen = False
         self._last_own_hb = 0.0
 
@@ -410,6 +411,9 @@ class Autopilot:
         if not math.isfinite(altitude_m) or altitude_m <= 0:
             raise ValueError(f"altitude_m must be a positive number, got {altitude_m}")
         alt_param = float(altitude_m)
+        # PX4 needs home's AMSL altitude: right after connect it may not have arrived yet
+        if self._f["autopilot"] == "px4" and not self._home_known.wait(timeout_s):
+            raise CommandRejected(M.MAV_CMD_NAV_TAKEOFF, "NO_HOME_ALTITUDE_YET")
         with self._lock:
             kind = self._f["autopilot"]
             home = self._home_amsl_m
@@ -537,6 +541,7 @@ class Autopilot:
                 f["vn_mps"] = msg.vx * 1e-2
                 f["ve_mps"] = msg.vy * 1e-2
                 f["vd_mps"] = msg.vz * 1e-2
+                self._home_known.set()
                 if msg.hdg != 65535:
                     f["heading_deg"] = msg.hdg * 1e-2
             elif mtype == "SYS_STATUS":
@@ -553,6 +558,7 @@ class Autopilot:
                     f["landed"] = msg.landed_state == M.MAV_LANDED_STATE_ON_GROUND
             elif mtype == "HOME_POSITION":
                 self._home_amsl_m = msg.altitude * 1e-3
+                self._home_known.set()
                 changed = False
             elif mtype == "COMMAND_ACK":
                 changed = False

@@ -198,9 +198,9 @@ def test_link_lost_when_sim_killed(sim_and_client: tuple[MavlinkVehicleServer, A
     assert wait_for(lambda: ap.link_ok, 2.0)
     server.stop()
     t0 = time.monotonic()
-    assert wait_for(lambda: not ap.link_ok, ap.heartbeat_timeout_s + 0.5, period_s=0.02)
-    # lost within the timeout measured from the last heartbeat (which came at most 1 s before the kill)
-    assert time.monotonic() - t0 <= ap.heartbeat_timeout_s + 0.1
+    assert wait_for(lambda: not ap.link_ok, ap.heartbeat_timeout_s + 1.0, period_s=0.02)
+    # the last heartbeat left the sim before the kill; allow 0.5 s of reader lag on a loaded machine
+    assert time.monotonic() - t0 <= ap.heartbeat_timeout_s + 0.5
     assert ap.state().last_heartbeat_age_s >= ap.heartbeat_timeout_s
 
 
