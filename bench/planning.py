@@ -16,7 +16,6 @@ the ratios (measured side by side on the same input) are what matters.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -124,7 +123,8 @@ def bench_speed(rng: np.random.Generator, quick: bool) -> None:
           f"{'ratio k=.75/scipy':>18} {'ratio k=0/scipy':>16} {'expanded':>9}")
     for i, (a, b, c, e) in enumerate(rows):
         print(f"  {i:>4} {a:17.3f} {b:15.3f} {c:19.3f} {a / c:18.2f} {b / c:16.2f} {int(e):9d}")
-    print(f"  mean ratio riskA*(k=0.75) / scipy dijkstra = {A[:, 0].sum() / A[:, 2].sum():.2f}  (target <= 1.5)")
+    r75 = A[:, 0].sum() / A[:, 2].sum()
+    print(f"  mean ratio riskA*(k=0.75) / scipy dijkstra = {r75:.2f}  (target <= 1.5)")
     print(f"  mean ratio riskA*(k=0)    / scipy dijkstra = {A[:, 1].sum() / A[:, 2].sum():.2f}")
     print(f"  pure-Python heapq reference, pair 0: {t_py:.2f} s;  speed-up of compiled riskA* = "
           f"{t_py / t_nb_first:.1f}x  (target >= 15x)")
@@ -141,7 +141,8 @@ def bench_k_sweep(loaders: list[RiskLoader], rng: np.random.Generator, quick: bo
         rc = risk_cost_grid(base)
         pairs = random_pairs(rc, rng, n, 100)
         print(f"  {name} {risk.shape[0]}x{risk.shape[1]} cells ({n} pairs)")
-        print(f"  {'k':>5} {'solve time [s]':>15} {'length [m]':>11} {'cost':>10} {'avg r_c':>8} {'expanded':>9}")
+        print(f"  {'k':>5} {'solve time [s]':>15} {'length [m]':>11} {'cost':>10} {'avg r_c':>8} "
+              f"{'expanded':>9}")
         for k in ks:
             res = [riskastar(base.with_endpoints(s, g), k=k, post_optimisation=False) for s, g in pairs]
             print(f"  {k:5.2f} {np.mean([r.solve_time_s for r in res]):15.4f} "
@@ -215,7 +216,7 @@ def bench_borderland(loaders: list[RiskLoader], rng: np.random.Generator, quick:
                 if new[g] < 0 or new[pos] < 0:
                     continue
                 try:
-                    t_scr, scr = timed(lambda new=new, pos=pos, g=g: riskastar(
+                    t_scr, scr = timed(lambda base=base, new=new, pos=pos, g=g: riskastar(
                         base.with_risk(new).with_endpoints(pos, g), post_optimisation=True))
                 except NoPathFound:
                     continue
@@ -234,7 +235,8 @@ def bench_borderland(loaders: list[RiskLoader], rng: np.random.Generator, quick:
             print(f"  {name} {risk.shape[0]}x{risk.shape[1]}, {kind}, {len(rows)} trials; cases {cases}")
             print(f"    PO riskA* from scratch: {A[:, 0].mean():.4f} s, cost {A[:, 2].mean():.3f}, "
                   f"length {A[:, 4].mean():.1f} m")
-            print(f"    Borderland           : {A[:, 1].mean():.4f} s ({100 * (A[:, 1].mean() / A[:, 0].mean() - 1):+.1f}%), "
+            dt = 100 * (A[:, 1].mean() / A[:, 0].mean() - 1)
+            print(f"    Borderland           : {A[:, 1].mean():.4f} s ({dt:+.1f}%), "
                   f"cost {A[:, 3].mean():.3f} ({100 * (cost_r.mean() - 1):+.2f}% mean, "
                   f"{100 * (cost_r.max() - 1):+.2f}% worst), length {A[:, 5].mean():.1f} m")
             print(f"    speed-up: mean-time ratio {A[:, 0].mean() / A[:, 1].mean():.1f}x, median per-trial "

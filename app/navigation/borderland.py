@@ -250,10 +250,12 @@ def borderland_repair(
     labels: NDArray[np.int32] | None = None
     lab_off = (0, 0)
     if segs:
-        nz = np.nonzero(diff)
-        lr0, lc0 = int(nz[0].min()), int(nz[1].min())
+        rows_any = np.flatnonzero(diff.any(axis=1))
+        cols_any = np.flatnonzero(diff.any(axis=0))
+        lr0, lc0 = int(rows_any[0]), int(cols_any[0])
         lab_off = (lr0, lc0)
-        labels_raw, _ = ndimage.label(diff[lr0 : nz[0].max() + 1, lc0 : nz[1].max() + 1], structure=_EIGHT)
+        box = diff[lr0 : int(rows_any[-1]) + 1, lc0 : int(cols_any[-1]) + 1]
+        labels_raw, _ = ndimage.label(box, structure=_EIGHT)
         labels = labels_raw.astype(np.int32)
 
     def remaining() -> float:

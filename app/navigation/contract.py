@@ -181,7 +181,8 @@ class PlanningProblem:
     ----------
     risk_per_h
         2-D array, casualties per flight hour per cell; ``-1`` (or any negative / NaN) = forbidden.
-        Row 0 is north (module docstring). Copied and made read-only.
+        Row 0 is north (module docstring). Copied and made read-only (a read-only float64 array is
+        taken as it is: it is assumed to be nobody's to change).
     cell_size_m
         Side of a square cell, metres.
     start_cell, goal_cell
@@ -216,10 +217,13 @@ class PlanningProblem:
     to_wgs84: Callable[[FloatArray], FloatArray] | None = None
 
     def __post_init__(self) -> None:
-        R = np.array(self.risk_per_h, dtype=np.float64, copy=True)
+        R = self.risk_per_h
+        # a read-only float64 array already belongs to a problem (with_endpoints, with_risk): no copy
+        if not (isinstance(R, np.ndarray) and R.dtype == np.float64 and not R.flags.writeable):
+            R = np.array(R, dtype=np.float64, copy=True)
+            R.setflags(write=False)
         if R.ndim != 2 or R.shape[0] < 1 or R.shape[1] < 1:
             raise InvalidParameter("risk_per_h", f"must be a non-empty 2-D array, got shape {R.shape}")
-        R.setflags(write=False)
         object.__setattr__(self, "risk_per_h", R)
         for name in ("start_cell", "goal_cell"):
             v = getattr(self, name)
