@@ -21,7 +21,11 @@ from app.riskmap.descent import ImpactSamples
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+MAX_KERNEL_CELLS = 16_000_000
+"""Largest kernel :func:`build_kernel` accepts (seven float64 arrays: ~0.9 GB)."""
+
 __all__ = [
+    "MAX_KERNEL_CELLS",
     "ImpactKernel",
     "apply_wind",
     "build_kernel",
@@ -187,6 +191,11 @@ def build_kernel(
     n = samples.n
     radius = kernel_radius_cells(samples, cell_size_m, max_radius_cells)
     shape = (2 * radius[0] + 1, 2 * radius[1] + 1)
+    if shape[0] * shape[1] > MAX_KERNEL_CELLS:
+        raise ValueError(
+            f"kernel of {shape[0]} x {shape[1]} cells exceeds {MAX_KERNEL_CELLS}: "
+            "use a larger cell or a smaller max_radius_cells"
+        )
     size = shape[0] * shape[1]
     flat, inside = _cell_index(samples, cell_size_m, radius)
     idx = flat[inside]
