@@ -16,11 +16,13 @@ from app.navigation.contract import (
     ParamValue,
     PlanningProblem,
     PlanResult,
+    cell_to_local_m,
     check_endpoints,
     failure_result,
     risk_cost_grid,
     success_result,
 )
+from app.navigation.dubins import smooth_path
 from app.navigation.exceptions import InvalidParameter, NavigationError
 from app.navigation.grid import EdgeWeights, SearchOutcome, grid_search
 from app.navigation.postopt import post_optimise, simplify_collinear
@@ -45,7 +47,10 @@ def plan_grid(
     """Plan on the grid and fill a :class:`PlanResult`; raises the typed exceptions on failure.
 
     The waypoints are the turning points of the cell path, or the post-optimised polyline (Alg. 2).
-    ``extras["search_cost_cells"]`` is the search's own cost (cell units).
+    ``extras["search_cost_cells"]`` is the search's own cost (cell units). With a ``turn_radius_m`` the
+    waypoints are also smoothed with Dubins curves (§4.3.3): ``extras["dubins"]``
+    (:class:`~app.navigation.dubins.DubinsSmoothing`), ``extras["dubins_length_m"]``,
+    ``extras["dubins_clear"]`` (True if the smoothed path stays out of forbidden cells).
     """
     t0 = time.perf_counter()
     if not (k >= 0.0 and math.isfinite(k)):
@@ -56,6 +61,10 @@ def plan_grid(
         grid, problem.start_cell, problem.goal_cell, weights=weights, k=k, deadline_s=deadline_s
     )
     wps = post_optimise(grid, out.cells) if post_optimisation else simplify_collinear(out.cells)
+    extras: dict[str, object] = {"search_cost_cells": out.cost}
+    if problem.turn_radius_m is not None:  # §4.3.3: make it flyable, report whether it stays clear
+        sm = smooth_path(problem, cell_to_local_m(wps, problem.cell_size_m, problem.shape[0]))
+        extras.update(dubins=sm, dubins_length_m=sm.length_m, dubins_clear=sm.clear)
     return success_result(
         problem,
         wps,
@@ -65,7 +74,7 @@ def plan_grid(
         nodes=out.expanded,
         grid_path=out.cells,
         rc=grid,
-        extras={"search_cost_cells": out.cost},
+        extras=extras,
     )
 
 

@@ -75,3 +75,18 @@ def test_smoothing_reports_collisions() -> None:
     wide = smooth_path(p, wps, radius_m=6.0)
     assert tight.clear and not wide.clear
     assert tight.length_m >= np.hypot(*np.diff(wps, axis=0).T).sum() - 2 * 0.3
+
+
+def test_riskastar_attaches_dubins_smoothing() -> None:
+    from app.navigation.riskastar import riskastar
+
+    risk = np.zeros((40, 40))
+    risk[5:35, 20] = -1.0
+    p = PlanningProblem(risk, 5.0, (20, 2), (20, 37), turn_radius_m=4.0)
+    r = riskastar(p)
+    sm = r.extras["dubins"]
+    assert r.extras["dubins_length_m"] == pytest.approx(sm.length_m)
+    assert sm.length_m >= r.length_m * (1 - 1e-9)  # a curvature-bounded path is never shorter
+    assert np.allclose(sm.poses[0, :2], r.waypoints_local_m[0]) and np.allclose(sm.poses[-1, :2],
+                                                                               r.waypoints_local_m[-1])
+    assert isinstance(r.extras["dubins_clear"], bool)
