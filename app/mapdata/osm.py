@@ -154,10 +154,11 @@ def osm_layers(
 
     * O: max building height per touched cell, height from tags (``height`` > ``building:levels`` x
       ``storey_height_m`` > ``default_height_m``).
-    * S: default 2.5 (§3.4.1); land cover from :data:`app.riskmap.layers.SHELTERING_BY_TAG`, then tree
-      crowns (2.5), then buildings; buildings are 7.5 (thesis) or, with ``refined_sheltering``, 5 for
-      buildings lower than 10 m, 10 for industrial ones, 7.5 otherwise (Table 3.1). A cover sets a
-      cell when it covers at least half of it.
+    * S: default 2.5 (§3.4.1); then, by increasing priority, land use, leisure/natural polygons
+      (values from :data:`app.riskmap.layers.SHELTERING_BY_TAG`), tree crowns of
+      ``tree_crown_radius_m`` (2.5), buildings: 7.5 (thesis) or, with ``refined_sheltering``, 5 for
+      buildings lower than 10 m, 10 for industrial ones, 7.5 otherwise (Table 3.1). A class claims a
+      cell when it covers at least half of it (:func:`sheltering_layer`).
     * residents / workplace occupants from building floor area (:func:`dasymetric_population`).
     """
     b_geoms = _polys_only(list(_to_enu(geometry, [g for g, _ in features.buildings])))
@@ -170,23 +171,37 @@ def osm_layers(
     sources = {s: sum(1 for _, x in hs if x == s) for s in ("height", "levels", "default")}
     O = obstacle_layer(geometry, b_geoms, heights)
     frac = coverage_fraction(geometry, b_geoms)
+    # priorities: land use 0 < leisure/natural polygons 1 < tree crowns 2 < buildings 3; polygons of
+    # one class are merged first so overlapping features are not counted twice
     covers: list[BaseGeometry] = []
     values: list[float] = []
-    mapped = [(g, sheltering_value_for_tags(t)) for g, t in features.landcover]
-    mapped = [(g, v) for g, v in mapped if v is not None]
-    covers.extend(_polys_only(list(_to_enu(geometry, [g for g, _ in mapped]))))
-    values.extend(float(v) for _, v in mapped)  # type: ignore[arg-type]
+    prios: list[int] = []
+
+    def _add(geoms: Sequence[BaseGeometry], value: float, prio: int) -> None:
+        if not geoms:
+            return
+        union = shapely.union_all(shapely.make_valid(np.array(geoms, dtype=object)))
+        parts = [p for p in shapely.get_parts(union) if p.geom_type in ("Polygon", "MultiPolygon")]
+        covers.extend(parts)
+        values.extend([value] * len(parts))
+        prios.extend([prio] * len(parts))
+
+    groups: dict[tuple[float, int], list[BaseGeometry]] = {}
+    lc_enu = _polys_only(list(_to_enu(geometry, [g for g, _ in features.landcover])))
+    for g, (_, t) in zip(lc_enu, features.landcover, strict=True):
+        v = sheltering_value_for_tags(t)
+        if v is not None:
+            groups.setdefault((v, 0 if "landuse" in t else 1), []).append(g)
     if features.trees:
         pts = geometry.geometry_to_enu(np.array([g for g, _ in features.trees], dtype=object))
-        crowns = shapely.buffer(pts, tree_crown_radius_m, quad_segs=8)
-        covers.extend(crowns.tolist())
-        values.extend([2.5] * len(crowns))
-    covers.extend(b_geoms)
-    values.extend(
-        building_sheltering_value(t, float(h), refined=refined_sheltering)
-        for t, h in zip(b_tags, heights, strict=True)
-    )
-    S = sheltering_layer(geometry, covers, values)
+        groups.setdefault((2.5, 2), []).extend(shapely.buffer(pts, tree_crown_radius_m, quad_segs=8).tolist())
+    for t, h, g in zip(b_tags, heights, b_geoms, strict=True):
+        groups.setdefault((building_sheltering_value(t, float(h), refined=refined_sheltering), 3), []).append(
+            g
+        )
+    for (value, prio), geoms in sorted(groups.items(), key=lambda kv: kv[0][1]):
+        _add(geoms, value, prio)
+    S = sheltering_layer(geometry, covers, values, priorities=prios)
     res, work = dasymetric_population(
         geometry, b_geoms, b_tags, dasymetric or DasymetricParams(storey_height_m=storey_height_m)
     )

@@ -998,20 +998,26 @@ def sheltering_layer(
     covers_enu: Sequence[BaseGeometry],
     values: ArrayLike,
     *,
+    priorities: ArrayLike | None = None,
     default: float = 2.5,
     min_fraction: float = 0.5,
 ) -> FloatArray:
     """Sheltering layer ``S`` in [0, 10] (§3.2.4, Table 3.1) by priority painting.
 
-    Every cell starts at ``default`` (2.5, §3.4.1); each cover polygon that covers at least
-    ``min_fraction`` of a cell sets the cell to its value; later polygons win over earlier ones
-    (pass land use first, trees next, buildings last). Thesis default: buildings at 7.5 over 2.5.
+    Every cell starts at ``default`` (2.5, §3.4.1). Covers are grouped by ``priority`` (default:
+    each polygon its own group, in order); a group claims a cell when its polygons together cover
+    at least ``min_fraction`` of it, the highest-priority claiming group wins, and the cell takes the
+    value of that group's polygon with the largest overlap. Pass e.g. land use at priority 0, trees
+    at 1, buildings at 2. Thesis default (§3.4.1): buildings at 7.5 over 2.5.
 
     Examples
     --------
     >>> g = MapGeometry(rows=1, cols=2, cell_size_m=10.0, anchor_lat_deg=0.0, anchor_lon_deg=0.0)
     >>> sheltering_layer(g, [shapely.box(-10, -5, 10, 5), shapely.box(-10, -5, -2, 5)], [0.0, 7.5]).tolist()
     [[7.5, 0.0]]
+    >>> two = [shapely.box(-10, -5, -6, 5), shapely.box(-6, -5, -3, 5)]   # 40% + 30% of one cell
+    >>> sheltering_layer(g, two, [7.5, 7.5], priorities=[1, 1]).tolist()
+    [[7.5, 2.5]]
     """
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     polys = _as_polygon_array(covers_enu, "covers")
@@ -1019,16 +1025,33 @@ def sheltering_layer(
         raise LayerShapeError("values", f"has {v.size} values for {polys.size} polygons")
     if not (0.0 <= default <= 10.0) or (v.size and not np.all((v >= 0) & (v <= 10))):
         raise LayerShapeError("values", "sheltering values must lie in [0, 10]")
+    prio_of = np.arange(v.size, dtype=np.int64) if priorities is None else np.asarray(priorities).reshape(-1)
+    if prio_of.size != v.size or (
+        prio_of.size and (prio_of.min() < 0 or not np.all(prio_of == np.round(prio_of)))
+    ):
+        raise LayerShapeError("priorities", "must be one integer >= 0 per cover")
+    prio_of = prio_of.astype(np.int64)
     out = np.full(geometry.shape, float(default), dtype=np.float64)
     if polys.size == 0:
         return out
     ov = polygon_cell_overlaps(geometry, polys)
-    sel = ov.area_m2 >= min_fraction * geometry.cell_area_m2 * (1 - 1e-9)
-    prio = np.full(geometry.rows * geometry.cols, -1, dtype=np.int64)
-    np.maximum.at(prio, ov.flat(geometry)[sel], ov.poly_index[sel])
-    flat = out.reshape(-1)
-    hit = prio >= 0
-    flat[hit] = v[prio[hit]]
+    if ov.area_m2.size == 0:
+        return out
+    n_prio = int(prio_of.max()) + 1
+    key = ov.flat(geometry) * n_prio + prio_of[ov.poly_index]
+    ukey, inv = np.unique(key, return_inverse=True)
+    group_area = np.bincount(inv, weights=ov.area_m2)
+    # the largest-overlap polygon of each (cell, priority) group
+    order = np.lexsort((ov.area_m2, inv))
+    last = order[np.searchsorted(inv[order], np.arange(ukey.size), side="right") - 1]
+    group_value = v[ov.poly_index[last]]
+    cell = ukey // n_prio
+    prio = ukey % n_prio
+    claims = group_area >= min_fraction * geometry.cell_area_m2 * (1 - 1e-9)
+    best = np.full(geometry.rows * geometry.cols, -1, dtype=np.int64)
+    np.maximum.at(best, cell[claims], prio[claims])
+    win = claims & (prio == best[cell])
+    out.reshape(-1)[cell[win]] = group_value[win]
     return out
 
 
