@@ -123,3 +123,25 @@ def test_deadline_raises_timeout() -> None:
     rc = np.full((400, 400), 0.3)
     with pytest.raises(PlannerTimedOut):
         grid_search(rc, (0, 0), (399, 399), k=0.0, deadline_s=0.0, chunk=1000)
+
+
+def test_heap_breaks_f_ties_toward_lower_risk_cost() -> None:
+    """Alg. 1, l. 6-7: among equal f, the node with the lower r_c comes out first (unit test of the heap)."""
+    from app.navigation.grid import _sift_down, _sift_up
+
+    rng = np.random.default_rng(0)
+    n = 200
+    f = rng.integers(0, 5, n).astype(float)  # many exact f ties
+    t = rng.random(n)
+    hf, ht = np.empty(n), np.empty(n)
+    hn, pos = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    for i in range(n):
+        _sift_up(hf, ht, hn, pos, i, f[i], t[i], i)
+    out = []
+    size = n
+    while size:
+        out.append(int(hn[0]))
+        size -= 1
+        if size:
+            _sift_down(hf, ht, hn, pos, size)
+    assert out == sorted(range(n), key=lambda i: (f[i], t[i]))
