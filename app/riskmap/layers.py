@@ -1296,6 +1296,19 @@ class Layers:
             "coverage": self.coverage,
         }
 
+    def as_risk_layers(self) -> Any:
+        """The same arrays as :class:`app.riskmap.assessment.RiskLayers` (the assessment's input)."""
+        from app.riskmap.assessment import RiskLayers
+
+        return RiskLayers(
+            population_per_m2=self.population_density_ppl_per_m2,
+            obstacle_height_m=self.obstacle_height_m,
+            sheltering=self.sheltering,
+            no_fly=self.no_fly,
+            coverage=self.coverage,
+            cell_size_m=float(self.geometry.cell_size_m),
+        )
+
     def with_population(self, population_density_ppl_per_m2: FloatArray, source: str = "") -> Layers:
         """A copy with a replaced population layer (the dynamic map of §2.2.2)."""
         src = dict(self.sources)

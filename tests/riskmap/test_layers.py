@@ -275,3 +275,26 @@ def test_map_version_id_changes_with_any_input() -> None:
         map_version_id({"D": a["D"].astype(np.float32), "S": a["S"]}, {"altitude_m": 50}),
     }
     assert len(ids) == 4
+
+
+def test_layers_feed_the_assessment_input() -> None:
+    rng = np.random.default_rng(8)
+    z = np.zeros(G.shape)
+    L = Layers(G, rng.uniform(0, 0.01, G.shape), z, z + 2.5, z, z + 5)
+    R = L.as_risk_layers()
+    assert R.cell_size_m == G.cell_size_m
+    np.testing.assert_array_equal(R.population_per_m2, L.population_density_ppl_per_m2)
+
+
+def test_sheltering_groups_claim_cells_together() -> None:
+    # two buildings covering 40% + 30% of a cell: alone neither claims it, as a group they do
+    cs = G.cell_size_m
+    w, _, _, n = G.bounds_enu_m
+    a = shapely.box(w, n - cs, w + 0.4 * cs, n)
+    b = shapely.box(w + 0.4 * cs, n - cs, w + 0.7 * cs, n)
+    alone = sheltering_layer(G, [a, b], [7.5, 5.0])
+    grouped = sheltering_layer(G, [a, b], [7.5, 5.0], priorities=[1, 1])
+    assert alone[0, 0] == 2.5 and grouped[0, 0] == 7.5  # value of the larger overlap
+    assert (grouped[1:, :] == 2.5).all() and (grouped[0, 1:] == 2.5).all()
+    with pytest.raises(LayerShapeError, match="priorities"):
+        sheltering_layer(G, [a, b], [7.5, 5.0], priorities=[1])
