@@ -149,8 +149,11 @@ class VFHParams:
     robot_radius_m: float = 0.20
     safety_m: float = 0.05
     """d_s; the enlargement radius is r_{r+s} = robot_radius + safety."""
-    tau_low: float = 2.0
-    tau_high: float = 4.0
+    magnitude_b: float = 0.5
+    """b of m = c^2 (a - b d^2) in 1/m^2; a follows from a - b d_max^2 = 1 as in [202]."""
+    tau_low: float = 1.5
+    tau_high: float = 3.0
+    """With b = 0.5 one cell nearer than 1.5 m is enough to block its sectors."""
     wide_valley_sectors: int = 16
     """s_max: an opening of more than s_max sectors is a wide valley."""
     mu_target: float = 5.0
@@ -164,10 +167,14 @@ class VFHParams:
     dt_s: float = 0.1
     heading_gain_per_s: float = 1.5
     """Angular velocity = gain * (chosen direction - heading), saturated."""
+    goal_slowdown_per_s: float = 0.5
+    """v <= goal_slowdown * distance to the goal."""
     goal_tolerance_m: float = 0.10
     histogram_cell_m: float = 0.05
     """Scan endpoints are binned into cells of this size (certainty value = hit count, capped)."""
-    certainty_max: int = 3
+    certainty_max: int = 1
+    preview_steps: int = 20
+    """Length of the constant-command trajectory returned for the dashboard."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.sector_deg <= 45.0 or 360.0 % self.sector_deg > 1e-9:
