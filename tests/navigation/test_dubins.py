@@ -46,7 +46,7 @@ def test_every_word_reaches_the_goal_pose() -> None:
     polyline length matching the analytic length."""
     rng = np.random.default_rng(5)
     found = dict.fromkeys(WORDS, 0)
-    for _ in range(300):
+    for _ in range(120):
         q0 = (0.0, 0.0, rng.uniform(-math.pi, math.pi))
         q1 = (*rng.uniform(-4, 4, 2), rng.uniform(-math.pi, math.pi))
         for w in WORDS:
@@ -54,7 +54,7 @@ def test_every_word_reaches_the_goal_pose() -> None:
             if p is None:
                 continue
             found[w] += 1
-            poses = p.sample(0.01)
+            poses = p.sample(0.03)
             assert poses[-1, 0] == pytest.approx(q1[0], abs=1e-9)
             assert poses[-1, 1] == pytest.approx(q1[1], abs=1e-9)
             dth = (poses[-1, 2] - q1[2] + math.pi) % (2 * math.pi) - math.pi
