@@ -347,7 +347,7 @@ def p_fatality(
 
     Examples
     --------
-    >>> float(p_fatality(1e6, 6.0))
+    >>> round(float(p_fatality(1e6, 6.0)), 12)
     0.5
     >>> float(p_fatality(34.0, 2.5))
     0.0

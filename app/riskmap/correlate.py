@@ -99,8 +99,11 @@ class FFTCorrelator:
         """Correlation of ``kernel`` with each named layer (one kernel FFT, one inverse per layer)."""
         rr, rc = _check(kernel, self.shape)
         n, m = self.shape
-        if rr >= n or rc >= m:
-            raise ValueError(f"kernel half-size {(rr, rc)} must be smaller than the layer shape {self.shape}")
+        # offsets of |d| >= N never reach the map from any of its cells: crop them
+        if rr > n - 1 or rc > m - 1:
+            cr, cc = min(rr, n - 1), min(rc, m - 1)
+            kernel = kernel[rr - cr : rr + cr + 1, rc - cc : rc + cc + 1]
+            rr, rc = cr, cc
         pshape = _padded_shape(self.shape, (rr, rc))
         kspec = np.conj(sfft.rfft2(kernel, s=pshape, workers=self._workers))
         out = []

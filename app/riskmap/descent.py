@@ -63,7 +63,7 @@ def drag_constant_kgpm(
 
     Examples
     --------
-    >>> float(drag_constant_kgpm(0.02, 0.7))
+    >>> round(float(drag_constant_kgpm(0.02, 0.7)), 9)
     0.008575
     """
     return np.asarray(0.5 * air_density_kgpm3 * np.asarray(drag_coefficient) * np.asarray(frontal_area_m2))
@@ -326,8 +326,8 @@ def ballistic_state_at(
     Examples
     --------
     >>> s = ballistic_state_at(0.0, 1.0, 0.01, 12.0, 0.5)
-    >>> float(s.distance_m), float(s.drop_m), float(s.velocity_x_mps), round(float(s.velocity_y_mps), 6)
-    (0.0, 0.0, 12.0, 0.5)
+    >>> [round(float(v), 9) for v in (s.distance_m, s.drop_m, s.velocity_x_mps, s.velocity_y_mps)]
+    [0.0, 0.0, 12.0, 0.5]
     """
     t, m, c, vx0, vy0 = _bcast(time_s, mass_kg, c_kgpm, vx0_mps, vy0_mps)
     p = _phases(m, c, g_mps2, vx0, vy0)

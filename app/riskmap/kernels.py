@@ -183,8 +183,8 @@ def build_kernel(
     >>> z = np.zeros(4)
     >>> s = ImpactSamples(np.array([0., 0., 10., -10.]), z, z + 1, z, z, z + 2, True, True)
     >>> k = build_kernel(s, 10.0, 1.0, z + 1.0, (5, 5))
-    >>> k.pdf.tolist()
-    [[0.0, 0.25, 0.0], [0.0, 0.5, 0.0], [0.0, 0.25, 0.0]]
+    >>> k.pdf.tolist(), k.lost_mass
+    ([[0.25], [0.5], [0.25]], 0.0)
     """
     if not samples.in_ground_frame:
         raise ValueError("apply the wind first: kernels are built from ground-frame impacts")

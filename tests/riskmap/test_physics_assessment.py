@@ -77,7 +77,14 @@ def test_lethal_area_is_the_projected_cylinder():
 
 def test_fft_correlation_equals_direct_summation():
     rng = np.random.default_rng(0)
-    for n, m, kr, kc in [(7, 9, 3, 5), (20, 13, 19, 25), (5, 5, 9, 9), (1, 3, 1, 3), (31, 17, 61, 33)]:
+    for n, m, kr, kc in [
+        (7, 9, 3, 5),
+        (20, 13, 19, 25),
+        (5, 5, 9, 9),
+        (1, 3, 1, 3),
+        (31, 17, 61, 33),
+        (3, 4, 11, 13),
+    ]:
         layer = rng.random((n, m))
         kernel = rng.random((kr, kc))
         d = correlate_direct(kernel, layer)
