@@ -14,11 +14,13 @@ from app.mapdata.geojson import VectorFeature, parse_geojson, read_geojson, zone
 from app.mapdata.osm import OsmFeatures, OsmLayers, osm_layers, read_osm_geojson_dir, read_osm_pbf
 from app.mapdata.outputs import (
     ELOS_PER_H,
+    MapBundle,
     compute_statistics,
     differential_map,
     map_version_id,
     render_preview,
     write_geotiff,
+    write_map_bundle,
     write_png_preview,
     write_statistics_json,
 )
@@ -37,6 +39,7 @@ __all__ = [
     "CensusGrid",
     "MalformedED269Error",
     "MalformedGeoJSONError",
+    "MapBundle",
     "MapDataError",
     "OsmFeatures",
     "OsmLayers",
@@ -60,6 +63,7 @@ __all__ = [
     "read_raster",
     "render_preview",
     "write_geotiff",
+    "write_map_bundle",
     "write_png_preview",
     "write_statistics_json",
     "zones_from_geojson",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,23 +22,23 @@ from PIL import Image, ImageDraw, ImageFont
 from rasterio.crs import CRS as RIO_CRS
 from rasterio.transform import Affine
 
+from app.riskmap.assessment import ELOS_PER_H  # 1e-6 casualties per flight hour [39, 74]
 from app.riskmap.exceptions import LayerShapeError, MapInputError
 from app.riskmap.geometry import MapGeometry
 from app.riskmap.layers import differential_map, map_version_id
 
 __all__ = [
     "ELOS_PER_H",
+    "MapBundle",
     "compute_statistics",
     "differential_map",
     "map_version_id",
     "render_preview",
     "write_geotiff",
+    "write_map_bundle",
     "write_png_preview",
     "write_statistics_json",
 ]
-
-#: Equivalent level of safety for small UAS [casualties per flight hour] (thesis §4.2.1, [39, 74]).
-ELOS_PER_H = 1e-6
 
 
 def _check_bands(geometry: MapGeometry, bands: Mapping[str, ArrayLike]) -> dict[str, NDArray[np.float64]]:
@@ -288,3 +289,61 @@ def write_statistics_json(path: str | Path, statistics: Mapping[str, Any]) -> Pa
     p = Path(path)
     p.write_text(json.dumps(statistics, indent=2, sort_keys=True), encoding="utf-8")
     return p
+
+
+@dataclass(frozen=True)
+class MapBundle:
+    """Paths and version id of one written risk-map version (see :func:`write_map_bundle`)."""
+
+    version_id: str
+    risk_geotiff: Path
+    layers_geotiff: Path | None
+    preview_png: Path
+    statistics_json: Path
+    differential_geotiff: Path | None
+
+
+def write_map_bundle(
+    out_dir: str | Path,
+    geometry: MapGeometry,
+    risk_bands: Mapping[str, ArrayLike],
+    *,
+    layers: Mapping[str, ArrayLike] | None = None,
+    params: Mapping[str, Any] | None = None,
+    previous_total: ArrayLike | None = None,
+    elos_per_h: float = ELOS_PER_H,
+) -> MapBundle:
+    """Write one map version: ``risk_<id>.tif`` (the event bands + ``total``), ``layers_<id>.tif``,
+    ``risk_<id>.png`` (preview of ``total``), ``stats_<id>.json`` and, given the previous version's
+    total, ``diff_<id>.tif`` (the differential map (4.10), uint8).
+
+    The version id is :func:`map_version_id` of the risk bands, the layers, the geometry and
+    ``params`` (aircraft, mission, model parameters: anything JSON-able), so equal inputs give the
+    same files and any change gives a new id.
+    """
+    risk = _check_bands(geometry, risk_bands)
+    if "total" not in risk:
+        raise MapInputError("risk_bands", "needs a 'total' band")
+    lay = _check_bands(geometry, layers) if layers else {}
+    vid = map_version_id(
+        {**{f"risk/{k}": v for k, v in risk.items()}, **{f"layer/{k}": v for k, v in lay.items()}},
+        {"params": dict(params or {}), "geometry": geometry.to_dict()},
+    )
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    tags = {"version_id": vid, "elos_per_h": elos_per_h, "units": "casualties per flight hour; -1 forbidden"}
+    risk_tif = write_geotiff(d / f"risk_{vid}.tif", geometry, risk, tags=tags)
+    layers_tif = (
+        write_geotiff(d / f"layers_{vid}.tif", geometry, lay, tags={"version_id": vid}) if lay else None
+    )
+    png = d / f"risk_{vid}.png"
+    write_png_preview(png, risk["total"], elos=elos_per_h)
+    stats = compute_statistics(geometry, risk, layers=lay or None, elos_per_h=elos_per_h, version_id=vid)
+    stats_json = write_statistics_json(d / f"stats_{vid}.json", stats)
+    diff_tif = None
+    if previous_total is not None:
+        diff = differential_map(previous_total, risk["total"])
+        diff_tif = write_geotiff(
+            d / f"diff_{vid}.tif", geometry, {"diff": diff}, dtype="uint8", tags={"version_id": vid}
+        )
+    return MapBundle(vid, risk_tif, layers_tif, png, stats_json, diff_tif)

@@ -17,6 +17,7 @@ from app.mapdata.outputs import (
     map_version_id,
     render_preview,
     write_geotiff,
+    write_map_bundle,
     write_png_preview,
     write_statistics_json,
 )
@@ -107,3 +108,34 @@ def test_version_id_in_outputs_tracks_content() -> None:
     assert map_version_id(a, {"alt": 50}) == map_version_id(b, {"alt": 50})
     b["glide"][0, 0] *= 1.0000001
     assert map_version_id(a, {"alt": 50}) != map_version_id(b, {"alt": 50})
+
+
+def test_map_bundle_versions_and_differential(tmp_path: Path) -> None:
+    risk = _risk(2)
+    layers = {"sheltering": np.full(G.shape, 2.5), "no_fly": np.where(risk["total"] < 0, -1.0, 0.0)}
+    b1 = write_map_bundle(tmp_path, G, risk, layers=layers, params={"aircraft": "phantom4", "alt_m": 50})
+    b1_again = write_map_bundle(
+        tmp_path, G, risk, layers=layers, params={"aircraft": "phantom4", "alt_m": 50}
+    )
+    assert b1.version_id == b1_again.version_id and b1.differential_geotiff is None
+    risk2 = {k: v.copy() for k, v in risk.items()}
+    risk2["total"][30:35, 40:50] *= 3.0
+    b2 = write_map_bundle(
+        tmp_path,
+        G,
+        risk2,
+        layers=layers,
+        params={"aircraft": "phantom4", "alt_m": 50},
+        previous_total=risk["total"],
+    )
+    assert b2.version_id != b1.version_id
+    with rasterio.open(b2.differential_geotiff) as ds:
+        diff = ds.read(1)
+    expected = np.zeros(G.shape, np.uint8)
+    expected[30:35, 40:50] = 1
+    np.testing.assert_array_equal(diff, expected)
+    st = json.loads(b2.statistics_json.read_text())
+    assert st["version_id"] == b2.version_id and set(st["bands"]) == set(risk)
+    with rasterio.open(b2.risk_geotiff) as ds:
+        assert ds.tags()["version_id"] == b2.version_id and ds.count == 5
+    assert Image.open(b2.preview_png).size == (G.cols * 6 + 110, G.rows * 6)  # scale ceil(256/45)
