@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pyproj
 import pytest
 import shapely
 from shapely import affinity
@@ -32,6 +33,7 @@ from app.riskmap.layers import (
     polygon_cell_overlaps,
     polygon_cell_overlaps_reference,
     population_at_hour,
+    resample_raster,
     sheltering_layer,
     sheltering_value_for_tags,
     update_coverage,
@@ -298,3 +300,35 @@ def test_sheltering_groups_claim_cells_together() -> None:
     assert (grouped[1:, :] == 2.5).all() and (grouped[0, 1:] == 2.5).all()
     with pytest.raises(LayerShapeError, match="priorities"):
         sheltering_layer(G, [a, b], [7.5, 5.0], priorities=[1])
+
+
+def _utm_raster(values: np.ndarray, x0: float, y0: float, px: float) -> tuple[np.ndarray, tuple[float, ...]]:
+    return values, (px, 0.0, x0, 0.0, -px, y0)
+
+
+def test_resample_raster_kinds() -> None:
+    # a 30 m UTM-32N raster under the map, values known in closed form
+    g = MapGeometry(rows=20, cols=25, cell_size_m=12.0, anchor_lat_deg=45.07, anchor_lon_deg=7.68)
+    cx, cy = g.to_crs(0.0, 0.0, "EPSG:32632")
+    H = W = 30
+    x0, y0 = float(cx) - 450.0, float(cy) + 450.0
+    const, tr = _utm_raster(np.full((H, W), 7.0), x0, y0, 30.0)
+    mean = resample_raster(g, const, tr, "EPSG:32632", kind="mean")
+    np.testing.assert_allclose(mean, 7.0)
+    # densities (per m2) resample to the same density; counts conserve the people
+    dens = resample_raster(g, np.full((H, W), 0.004), tr, "EPSG:32632", kind="density")
+    np.testing.assert_allclose(dens, 0.004, rtol=1e-9)
+    counts = resample_raster(g, np.full((H, W), 0.004 * 900.0), tr, "EPSG:32632", kind="count")
+    # a 30 x 30 m UTM pixel covers 900 / areal_scale m2 of ground (UTM scale ~0.9996 off-meridian)
+    lat, lon = g.enu_to_wgs84(0.0, 0.0)
+    areal = pyproj.Proj("EPSG:32632").get_factors(float(lon), float(lat)).areal_scale
+    np.testing.assert_allclose(counts, 0.004 * areal, rtol=2e-6)
+    assert abs(areal - 1.0) > 1e-4  # the correction matters here
+    # nodata pixels carry nothing; outside the raster the mean is NaN
+    holes = np.full((H, W), 5.0)
+    holes[:, : W // 2] = -9999.0
+    m = resample_raster(g, holes, tr, "EPSG:32632", kind="mean", nodata=-9999.0)
+    assert np.nanmax(np.abs(m - 5.0)) < 1e-9
+    assert np.isnan(m[:, 0]).all() and not np.isnan(m[:, -1]).any()
+    with pytest.raises(MapInputError, match="transform"):
+        resample_raster(g, const, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), "EPSG:32632")
