@@ -199,9 +199,13 @@ class RobotAgent:
             tick = 0
             next_t = self._clock()
             while not stop.is_set():
-                self.control_step()
-                if tick % self.telemetry_every == 0:
-                    self.link.publish_telemetry(self.telemetry())
+                try:
+                    self.control_step()
+                    if tick % self.telemetry_every == 0:
+                        self.link.publish_telemetry(self.telemetry())
+                except Exception:  # keep controlling: a failed cycle stops the base, the next one retries
+                    log.exception("control cycle failed")
+                    self.driver.command_velocity(0.0, 0.0)
                 tick += 1
                 next_t += self.control_period_s
                 stop.wait(max(0.0, next_t - self._clock()))

@@ -8,6 +8,7 @@ when the cloud is lost (the on-board half of the connection diagnostic, thesis Â
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -105,6 +106,8 @@ class UavAgent:
             return ack(CommandResult.REJECTED, str(exc))
         except CommandTimeout as exc:
             return ack(CommandResult.TIMEOUT, str(exc))
+        with self._contingency_lock:
+            self._contingency.clear()  # the operator has taken over
         log.info("command %s accepted by the autopilot", name.value)
         return ack(CommandResult.ACCEPTED, f"{name.value} acknowledged by the autopilot")
 
@@ -153,6 +156,8 @@ class UavAgent:
             st = self.autopilot.state()
         except Exception:
             return None
+        if not (math.isfinite(st.lat_deg) and math.isfinite(st.lon_deg)):
+            return None  # no position from the autopilot yet
         active = self._contingency.active
         return UavTelemetry(
             vehicle_id=self.vehicle_id,
@@ -182,10 +187,13 @@ class UavAgent:
         try:
             next_t = self._clock()
             while not stop.is_set():
-                self._check_contingency()
-                msg = self.telemetry()
-                if msg is not None:
-                    self.link.publish_telemetry(msg)
+                try:
+                    self._check_contingency()
+                    msg = self.telemetry()
+                    if msg is not None:
+                        self.link.publish_telemetry(msg)
+                except Exception:  # one bad reading must not end the agent
+                    log.exception("telemetry cycle failed")
                 next_t += self.telemetry_period_s
                 stop.wait(max(0.0, next_t - self._clock()))
         finally:

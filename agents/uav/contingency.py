@@ -3,7 +3,7 @@
 After the link has been ``disconnected`` for ``timeout_s`` while the vehicle is airborne, the agent runs
 the configured action once for that outage: ``continue`` (keep flying the uploaded mission), ``hold``,
 ``return`` (to launch) or ``land``. A recovered link ends the outage; the vehicle is not commanded back
-automatically — the operator decides.
+automatically — the operator decides, and the action stays reported until the operator's next command.
 """
 
 from __future__ import annotations
@@ -55,11 +55,16 @@ class ContingencyTracker:
         self.policy = policy
         self._lost_since_s: float | None = None
         self._fired = False
+        self._latched: ContingencyAction | None = None
 
     @property
     def active(self) -> ContingencyAction | None:
-        """The action run in the current outage, if it has fired."""
-        return self.policy.action if self._fired else None
+        """The last action run; still reported after the link recovers, until :meth:`clear`."""
+        return self._latched
+
+    def clear(self) -> None:
+        """The operator commanded the vehicle: the contingency is over."""
+        self._latched = None
 
     def update(self, link: LinkState, now_s: float, airborne: bool) -> ContingencyAction | None:
         """Feed the link state; returns the action to run now, or None."""
@@ -73,5 +78,6 @@ class ContingencyTracker:
             return None
         if now_s - self._lost_since_s >= self.policy.timeout_s:
             self._fired = True
+            self._latched = self.policy.action
             return self.policy.action
         return None

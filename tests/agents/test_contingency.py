@@ -16,7 +16,9 @@ def test_fires_after_timeout_once_and_rearms_after_recovery():
     assert t.update(D, 3.0, True) is ContingencyAction.LAND
     assert t.active is ContingencyAction.LAND
     assert t.update(D, 4.0, True) is None
-    assert t.update(C, 5.0, True) is None and t.active is None
+    assert t.update(C, 5.0, True) is None and t.active is ContingencyAction.LAND  # still reported
+    t.clear()
+    assert t.active is None
     assert t.update(D, 6.0, True) is None
     assert t.update(D, 8.0, True) is ContingencyAction.LAND
 

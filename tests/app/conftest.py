@@ -25,7 +25,12 @@ def _drop(admin, name):
     admin.dispose()
 
 
-BACKENDS = ["sqlite", pytest.param("postgres", marks=pytest.mark.skipif(not PG_URL, reason="CLOUDNAV_TEST_POSTGRES_URL not set"))]
+BACKENDS = [
+    "sqlite",
+    pytest.param(
+        "postgres", marks=pytest.mark.skipif(not PG_URL, reason="CLOUDNAV_TEST_POSTGRES_URL not set")
+    ),
+]
 
 
 @pytest.fixture(params=BACKENDS)

@@ -52,7 +52,12 @@ def test_roles_403_and_token_lifecycle(client):
     r = client.post("/api/v1/vehicles/u1/commands", json={"name": "arm"}, headers=auth(viewer))
     assert r.status_code == 403
     assert r.json()["detail"] == "role 'viewer' may not command vehicles: needs operator"
-    assert client.post("/api/v1/tokens", json={"name": "x", "role": "operator"}, headers=auth(viewer)).status_code == 403
+    assert (
+        client.post(
+            "/api/v1/tokens", json={"name": "x", "role": "operator"}, headers=auth(viewer)
+        ).status_code
+        == 403
+    )
     # stored hashed: the secret is nowhere in the listing, and revocation takes effect at once
     listing = client.get("/api/v1/tokens", headers=auth()).json()
     assert viewer not in str(listing)
@@ -67,7 +72,11 @@ def test_roles_403_and_token_lifecycle(client):
     [
         ({"name": "fly"}, ["body", "name"], "Input should be"),
         ({"name": "takeoff"}, ["body"], "params.altitude_m is required"),
-        ({"name": "takeoff", "params": {"altitude_m": -3}}, ["body"], "params.altitude_m must be a number in (0, 500]"),
+        (
+            {"name": "takeoff", "params": {"altitude_m": -3}},
+            ["body"],
+            "params.altitude_m must be a number in (0, 500]",
+        ),
         ({"name": "arm", "timeout_s": 0}, ["body", "timeout_s"], "greater than 0"),
         ({"name": "arm", "extra": 1}, ["body", "extra"], "Extra inputs"),
     ],
@@ -91,21 +100,35 @@ def test_token_validation_and_unknown_vehicle(client):
 
 def _robot_telemetry(agent_id, x):
     return RobotTelemetry(
-        robot_id=agent_id, t_unix_s=time.time(), x_m=x, y_m=1.0, theta_rad=0.0, v_mps=0.1, w_radps=0.0,
-        cmd_v_mps=0.1, cmd_w_radps=0.0, mode="teleop", battery_pct=80.0, link=LinkReport(state=LinkState.CONNECTED),
+        robot_id=agent_id,
+        t_unix_s=time.time(),
+        x_m=x,
+        y_m=1.0,
+        theta_rad=0.0,
+        v_mps=0.1,
+        w_radps=0.0,
+        cmd_v_mps=0.1,
+        cmd_w_radps=0.0,
+        mode="teleop",
+        battery_pct=80.0,
+        link=LinkReport(state=LinkState.CONNECTED),
     )
 
 
 def test_registry_and_last_state_survive_an_api_restart(tmp_path, store_url):
-    """A real agent session registers a robot on first contact; a second API on the same store still has it."""
+    """A real agent session registers a robot on first contact; a second API on the same store has it."""
     port = free_port()
     settings = make_settings(tmp_path, store_url, port)
 
     def on_command(req):
-        return CommandAck(command_id=req.command_id, result=CommandResult.ACCEPTED, message="ok", t_unix_s=time.time())
+        return CommandAck(
+            command_id=req.command_id, result=CommandResult.ACCEPTED, message="ok", t_unix_s=time.time()
+        )
 
     with TestClient(create_app(settings)) as c:
-        link = AgentLink(AgentLinkConfig("robot", "rb-7", endpoint=f"tcp/127.0.0.1:{port}"), on_command=on_command)
+        link = AgentLink(
+            AgentLinkConfig("robot", "rb-7", endpoint=f"tcp/127.0.0.1:{port}"), on_command=on_command
+        )
         link.start()
         try:
             deadline = time.monotonic() + 10

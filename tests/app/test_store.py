@@ -4,12 +4,17 @@ import pytest
 
 from app.store import AgentRow, EventRow, Store, TokenRow
 
+
 def test_registry_persists_across_store_instances(store_url):
     s = Store(store_url)
     s.create_schema()
     s.upsert_agents([AgentRow("uav", "u1", 10.0, 11.0, {"alt_rel_m": 30.0}, "connected", 4.0)])
-    s.upsert_agents([AgentRow("uav", "u1", 99.0, 12.0, {"alt_rel_m": 31.5}, "degraded", 450.0),
-                     AgentRow("robot", "r1", 5.0, 6.0, None, "disconnected", None)])
+    s.upsert_agents(
+        [
+            AgentRow("uav", "u1", 99.0, 12.0, {"alt_rel_m": 31.5}, "degraded", 450.0),
+            AgentRow("robot", "r1", 5.0, 6.0, None, "disconnected", None),
+        ]
+    )
     s.close()
     s2 = Store(store_url)
     s2.create_schema()  # idempotent

@@ -81,8 +81,11 @@ def test_unknown_pong_is_ignored():
 
 @pytest.mark.parametrize(
     ("kw", "field"),
-    [({"degraded_rtt_ms": 0}, "degraded_rtt_ms"), ({"ping_period_s": -1}, "ping_period_s"),
-     ({"loss_timeout_s": 0.3}, "loss_timeout_s")],
+    [
+        ({"degraded_rtt_ms": 0}, "degraded_rtt_ms"),
+        ({"ping_period_s": -1}, "ping_period_s"),
+        ({"loss_timeout_s": 0.3}, "loss_timeout_s"),
+    ],
 )
 def test_bad_thresholds_name_the_field(kw, field):
     with pytest.raises(ValueError, match=field):

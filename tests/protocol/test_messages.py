@@ -3,7 +3,16 @@
 import pytest
 from pydantic import ValidationError
 
-from protocol import CommandRequest, Ping, UavTelemetry, command_key, decode, encode, parse_agent_key, telemetry_key
+from protocol import (
+    CommandRequest,
+    Ping,
+    UavTelemetry,
+    command_key,
+    decode,
+    encode,
+    parse_agent_key,
+    telemetry_key,
+)
 
 
 def test_roundtrip_and_version():
@@ -16,9 +25,23 @@ def test_roundtrip_and_version():
 def test_unknown_field_and_bad_latitude_are_rejected_naming_the_field():
     with pytest.raises(ValidationError, match="extra"):
         decode(b'{"type":"ping","seq":1,"sent_mono_s":1,"sender":"x","oops":1}', Ping)
-    base = dict(vehicle_id="u", t_unix_s=0, lon_deg=0, alt_rel_m=0, alt_amsl_m=0, vn_mps=0, ve_mps=0, vd_mps=0,
-                heading_deg=0, armed=False, mode="HOLD", landed=True, battery_pct=100, battery_v=16,
-                link={"state": "connected"})
+    base = dict(
+        vehicle_id="u",
+        t_unix_s=0,
+        lon_deg=0,
+        alt_rel_m=0,
+        alt_amsl_m=0,
+        vn_mps=0,
+        ve_mps=0,
+        vd_mps=0,
+        heading_deg=0,
+        armed=False,
+        mode="HOLD",
+        landed=True,
+        battery_pct=100,
+        battery_v=16,
+        link={"state": "connected"},
+    )
     with pytest.raises(ValidationError, match="lat_deg"):
         UavTelemetry(lat_deg=91.0, **base)
 
