@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -312,20 +313,24 @@ def write_map_bundle(
     params: Mapping[str, Any] | None = None,
     previous_total: ArrayLike | None = None,
     elos_per_h: float = ELOS_PER_H,
+    version_id: str | None = None,
 ) -> MapBundle:
     """Write one map version: ``risk_<id>.tif`` (the event bands + ``total``), ``layers_<id>.tif``,
     ``risk_<id>.png`` (preview of ``total``), ``stats_<id>.json`` and, given the previous version's
     total, ``diff_<id>.tif`` (the differential map (4.10), uint8).
 
-    The version id is :func:`map_version_id` of the risk bands, the layers, the geometry and
-    ``params`` (aircraft, mission, model parameters: anything JSON-able), so equal inputs give the
-    same files and any change gives a new id.
+    The version id is ``version_id`` if given (e.g. ``Layers.content_id(params)``, known before the
+    assessment runs: a job's deterministic key), else :func:`map_version_id` of the risk bands, the
+    layers, the geometry and ``params`` (aircraft, mission, model parameters: anything JSON-able),
+    so equal inputs give the same files and any change gives a new id.
     """
     risk = _check_bands(geometry, risk_bands)
     if "total" not in risk:
         raise MapInputError("risk_bands", "needs a 'total' band")
     lay = _check_bands(geometry, layers) if layers else {}
-    vid = map_version_id(
+    if version_id is not None and not re.fullmatch(r"[0-9A-Za-z_-]{1,64}", version_id):
+        raise MapInputError("version_id", "must be 1-64 characters of [0-9A-Za-z_-]")
+    vid = version_id or map_version_id(
         {**{f"risk/{k}": v for k, v in risk.items()}, **{f"layer/{k}": v for k, v in lay.items()}},
         {"params": dict(params or {}), "geometry": geometry.to_dict()},
     )

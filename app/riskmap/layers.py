@@ -1296,6 +1296,20 @@ class Layers:
             "coverage": self.coverage,
         }
 
+    def content_id(self, params: Mapping[str, Any] | None = None) -> str:
+        """:func:`map_version_id` of the five layers, the geometry, the altitude and ``params``.
+
+        Computable before the assessment: a deterministic cache key for a risk-map job.
+        """
+        return map_version_id(
+            self.arrays(),
+            {
+                "geometry": self.geometry.to_dict(),
+                "altitude_agl_m": self.altitude_agl_m,
+                "params": dict(params or {}),
+            },
+        )
+
     def as_risk_layers(self) -> Any:
         """The same arrays as :class:`app.riskmap.assessment.RiskLayers` (the assessment's input)."""
         from app.riskmap.assessment import RiskLayers

@@ -332,3 +332,18 @@ def test_resample_raster_kinds() -> None:
     assert np.isnan(m[:, 0]).all() and not np.isnan(m[:, -1]).any()
     with pytest.raises(MapInputError, match="transform"):
         resample_raster(g, const, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), "EPSG:32632")
+
+
+def test_layers_content_id() -> None:
+    z = np.zeros(G.shape)
+    a = Layers(G, z + 0.01, z, z + 2.5, z, z + 5)
+    assert a.content_id({"aircraft": "bebop"}) == Layers(G, z + 0.01, z, z + 2.5, z, z + 5).content_id(
+        {"aircraft": "bebop"}
+    )
+    others = {
+        a.content_id({"aircraft": "bebop"}),
+        a.content_id({"aircraft": "evo"}),
+        a.with_population(z + 0.02).content_id({"aircraft": "bebop"}),
+        Layers(G, z + 0.01, z, z + 2.5, z, z + 5, altitude_agl_m=60.0).content_id({"aircraft": "bebop"}),
+    }
+    assert len(others) == 4
