@@ -17,9 +17,10 @@ Layers (each an array of shape ``geometry.shape``, row 0 = north edge):
 Plus the differential map of (4.10) (:func:`differential_map`) and a content hash
 (:func:`map_version_id`). All pure: arrays and shapely geometries in, arrays out; no file I/O.
 Polygons passed to the rasterisers are in the map's local ENU metres (use
-``MapGeometry.geometry_to_enu``). Rasterisation is exact polygon/cell intersection areas computed
-with vectorised shapely 2 calls; :func:`polygon_cell_overlaps_reference` is the plain per-cell loop
-kept as the test oracle.
+``MapGeometry.geometry_to_enu``). Rasterisation computes exact polygon/cell intersection areas:
+candidate cells from vectorised bounding-box windows, areas by a numba Sutherland-Hodgman kernel
+(or vectorised shapely 2 calls); :func:`polygon_cell_overlaps_reference` is the plain per-cell loop
+kept as the test oracle (``bench/riskmap_layers.py`` prints the speed ratios).
 """
 
 from __future__ import annotations
