@@ -17,6 +17,7 @@ from .exceptions import EmptyPath, InvalidProblem, LocalPlannerError
 from .params import CostmapParams, MotionNoise, PFMPEPCParams, VFHParams
 from .pfmpepc import PredictionNoise, draw_prediction_noise, pfmpepc_plan, predict
 from .unicycle import control_law, polar_to_pose, pose_to_polar, saturate_velocity
+from .vfh import VFHState, polar_histograms, vfh_plan
 
 __all__ = [
     "Costmap",
@@ -31,14 +32,17 @@ __all__ = [
     "PlanStatus",
     "PredictionNoise",
     "VFHParams",
+    "VFHState",
     "build_costmap",
     "control_law",
     "draw_prediction_noise",
     "local_goal_on_path",
     "pfmpepc_plan",
+    "polar_histograms",
     "polar_to_pose",
     "pose_to_polar",
     "predict",
     "rolling_costmap",
     "saturate_velocity",
+    "vfh_plan",
 ]

@@ -1,9 +1,12 @@
 """Compiled (numba) PF-MPEPC prediction: the same algorithm as ``pfmpepc.predict_numpy``.
 
 One loop over candidates (outer), steps, particles; per-candidate quantities (control law,
-motion-model variances) are computed once per step. No fastmath, so results agree with the numpy
-path and the plain reference to rounding. Compiled lazily on first call (no on-disk cache: the
-core writes no files).
+motion-model variances) are computed once per step, and the rotation of the alpha disturbance
+once per cycle. The bearing of the candidate's target from each particle is tracked by the small
+turn of the line of sight (an exact atan2 series, not a second ``atan2``). Only value-safe
+fast-math flags (no NaN/inf, FMA contraction, reciprocals; no reassociation, no approximate
+functions), so results agree with the numpy path and the plain reference to rounding.
+Compiled lazily on first call (no on-disk cache: the core writes no files).
 """
 
 from __future__ import annotations
@@ -44,19 +47,19 @@ def _angle_between(cross: float, dot: float) -> float:
     return math.atan2(cross, dot)
 
 
-@numba.njit(cache=False, error_model="numpy")
-def _grid_cost(grid, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
+@numba.njit(cache=False, error_model="numpy", fastmath={"nnan", "ninf", "nsz", "contract", "arcp"})
+def _grid_cost(grid, ox, oy, inv_res, x, y):  # type: ignore[no-untyped-def]
     rows, cols = grid.shape
     if rows == 0:
         return 0.0
-    fc = (x - ox) / res
-    fr = (y - oy) / res
+    fc = (x - ox) * inv_res
+    fr = (y - oy) * inv_res
     if fc < 0.0 or fr < 0.0 or fc >= cols or fr >= rows:
         return 0.0
     return grid[int(fr), int(fc)]
 
 
-@numba.njit(cache=False, error_model="numpy")
+@numba.njit(cache=False, error_model="numpy", fastmath={"nnan", "ninf", "nsz", "contract", "arcp"})
 def predict_kernel(  # type: ignore[no-untyped-def]
     pose0, vel0, goal_xy, cand, motion, epn, ru,
     grid1, o1x, o1y, res1, grid2, o2x, o2y, res2,
@@ -81,6 +84,7 @@ def predict_kernel(  # type: ignore[no-untyped-def]
     ea = np.empty(M)
     eb = np.empty(M)
     w = np.empty(M)
+    bt = np.empty(M)
     cw = np.empty(M)
     nx = np.empty(M)
     ny = np.empty(M)
@@ -94,6 +98,8 @@ def predict_kernel(  # type: ignore[no-untyped-def]
             na = ep_std[1] * epn[i, m, 1]
             cna[i, m] = math.cos(na)
             sna[i, m] = math.sin(na)
+    inv1 = 1.0 / res1
+    inv2 = 1.0 / res2
     dv_lim = amax * dt
     dw_lim = dwmax * dt
     for c in range(C):
@@ -101,7 +107,9 @@ def predict_kernel(  # type: ignore[no-untyped-def]
         tx = pose0[0] + cand[c, 0] * math.cos(bearing0)
         ty = pose0[1] + cand[c, 0] * math.sin(bearing0)
         tt = _wrap(bearing0 + cand[c, 2])
+        b0 = math.atan2(ty - pose0[1], tx - pose0[0]) if (tx != pose0[0] or ty != pose0[1]) else pose0[2]
         for m in range(M):
+            bt[m] = b0
             x[m] = pose0[0]
             y[m] = pose0[1]
             th[m] = pose0[2]
@@ -183,29 +191,46 @@ def predict_kernel(  # type: ignore[no-untyped-def]
                 tr = trans + sd_tr * motion[i, m, 1]
                 r2 = rot + sd_rot * motion[i, m, 2]
                 hd = th[m] + r1
-                xm = x[m] + tr * math.cos(hd)
-                ym = y[m] + tr * math.sin(hd)
+                xo = x[m]
+                yo = y[m]
+                xm = xo + tr * math.cos(hd)
+                ym = yo + tr * math.sin(hd)
                 tm = _wrap(th[m] + r1 + r2)
                 x[m] = xm
                 y[m] = ym
                 th[m] = tm
+                # set-point bearing: the candidate's target seen from the new state, tracked by
+                # the (small) turn of the line of sight since the previous state
+                dx = tx - xm
+                dy = ty - ym
+                r_t = math.sqrt(dx * dx + dy * dy)
+                ox = tx - xo
+                oy = ty - yo
+                if r_t > 0.0 and (ox != 0.0 or oy != 0.0):
+                    b_t = _wrap(bt[m] + _angle_between(ox * dy - oy * dx, ox * dx + oy * dy))
+                elif r_t > 0.0:
+                    b_t = math.atan2(dy, dx)
+                else:
+                    b_t = tm  # on the target: bearing = heading
+                bt[m] = b_t
                 # (8.24): EP particle observed from the new state, with disturbance
                 ux = tpx[m] - xm
                 uy = tpy[m] - ym
                 rp = math.sqrt(ux * ux + uy * uy)
-                bp = math.atan2(uy, ux) if rp > 0.0 else tm
+                if rp > 0.0 and r_t > 0.0:
+                    dlt = _angle_between(dx * uy - dy * ux, dx * ux + dy * uy)
+                    bp = _wrap(b_t + dlt)
+                else:
+                    bp = math.atan2(uy, ux) if rp > 0.0 else tm
+                    dlt = _wrap(bp - b_t)
                 o_r = rp + ep_std[0] * epn[i, m, 0]
                 o_a = _wrap(_wrap(bp - tm) + ep_std[1] * epn[i, m, 1])
                 o_b = _wrap(_wrap(tpt[m] - bp) + ep_std[2] * epn[i, m, 2])
-                # set-point: the candidate's target seen from the same state
-                # (bearing of the EP particle - bearing of the target) from one small-angle atan2
-                dx = tx - xm
-                dy = ty - ym
-                dlt = _angle_between(dx * uy - dy * ux, dx * ux + dy * uy)
-                d_r = o_r - math.sqrt(dx * dx + dy * dy)
+                # (8.25)-(8.26): likelihood of the observed EP against the set-point
+                d_r = o_r - r_t
                 d_a = _wrap(dlt + ep_std[1] * epn[i, m, 1])
                 d_b = _wrap(tpt[m] - tt - dlt + ep_std[2] * epn[i, m, 2])
-                wm = w[m] * math.exp(-(d_r * d_r + d_a * d_a + d_b * d_b) * inv2s2)  # (8.25)-(8.26)
+                wm = w[m] * math.exp(-(d_r * d_r + d_a * d_a + d_b * d_b) * inv2s2)
                 w[m] = wm
                 tot += wm
                 er[m] = o_r
@@ -225,7 +250,7 @@ def predict_kernel(  # type: ignore[no-untyped-def]
                 gx = xm - goal_xy[0]
                 gy = ym - goal_xy[1]
                 pos += gx * gx + gy * gy
-                co = max(_grid_cost(grid1, o1x, o1y, res1, xm, ym), _grid_cost(grid2, o2x, o2y, res2, xm, ym))
+                co = max(_grid_cost(grid1, o1x, o1y, inv1, xm, ym), _grid_cost(grid2, o2x, o2y, inv2, xm, ym))
                 if P > 0:
                     sidx = min(i + 1, S - 1)
                     dmin = 1e300

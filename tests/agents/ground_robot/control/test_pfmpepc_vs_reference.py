@@ -72,3 +72,18 @@ def test_full_cycle_equals_reference_cycle():
     np.testing.assert_allclose(got.equilibrium_point, ref.equilibrium_point, atol=1e-12)
     np.testing.assert_allclose(got.trajectory[:, :2], ref.trajectory[:, :2], atol=1e-12)
     assert got.n_evaluated == ref.n_evaluated == 30
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_degenerate_candidates_at_rest_equal_reference(backend):
+    # robot at rest and candidates on the robot (rho = 0): the bearing conventions of (8.3) at rho = 0
+    params = PFMPEPCParams(horizon_steps=8, n_particles=10)
+    prob = LocalPlanProblem((0.3, 0.2, -0.4), (0.0, 0.0), (1.0, 0.0, 0.0))
+    field = obstacle_field_for(prob, params)
+    noise = draw_prediction_noise(np.random.default_rng(8), params)
+    cands = np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.3], [0.0, -1.0, 1.2], [0.3, 0.0, 0.0]])
+    got = predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params, noise,
+                  backend=backend)
+    ref = reference_predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params, noise)
+    np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-9)
+    np.testing.assert_allclose(got.command, np.array(ref.command), atol=1e-12)
