@@ -11,6 +11,7 @@ cloudnav token create            issue an API token
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import os
 import sys
@@ -354,12 +355,9 @@ def cmd_up(args: argparse.Namespace) -> int:
                             "--id",
                             rid,
                             "--sim",
-                            "--pose",
-                            f"{3 * j},0,0",
-                            "--anchor",
-                            f"{DEMO_ROBOT_ANCHOR[0]},{DEMO_ROBOT_ANCHOR[1]}",
-                            "--patrol",
-                            patrol,
+                            f"--pose={3 * j},0,0",
+                            f"--anchor={DEMO_ROBOT_ANCHOR[0]},{DEMO_ROBOT_ANCHOR[1]}",
+                            f"--patrol={patrol}",
                             "--cloud",
                             zenoh_endpoint,
                         ],
@@ -403,6 +401,10 @@ def _add_link_args(p: argparse.ArgumentParser) -> None:
         help="reopen the session after this long without answers",
     )
     p.add_argument("--rate", type=float, default=10.0, help="telemetry rate, Hz")
+
+
+# Modules adding subcommands: each has ``register(subparsers)`` and sets ``func`` on its parsers.
+CLI_EXTENSIONS: list[str] = []
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -478,6 +480,8 @@ def build_parser() -> argparse.ArgumentParser:
     tc.add_argument("--role", default="viewer", help="operator | viewer | service")
     tc.add_argument("--name", default="cli")
     tc.set_defaults(func=cmd_token_create)
+    for module in CLI_EXTENSIONS:
+        importlib.import_module(module).register(sub)
     return parser
 
 

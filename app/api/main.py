@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -13,7 +14,6 @@ from fastapi.staticfiles import StaticFiles
 
 from app.api.auth import Role, authenticate, issue_token
 from app.api.metrics import Metrics
-from app.api.routes import fleet, system
 from app.fleet.service import FleetService
 from app.settings import Settings
 from app.store import Store
@@ -22,6 +22,9 @@ from workers.celery_app import create_celery
 log = logging.getLogger(__name__)
 
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+
+# Route modules, each exposing ``router``; a capability adds its module here.
+ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet"]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -55,8 +58,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Plans and supervises navigation among people: drones over cities, robots in crowds",
         lifespan=lifespan,
     )
-    app.include_router(system.router)
-    app.include_router(fleet.router)
+    for module in ROUTE_MODULES:
+        app.include_router(importlib.import_module(module).router)
     if WEB_DIR.is_dir():
         app.mount("/dashboard", StaticFiles(directory=WEB_DIR / "dashboard", html=True), name="dashboard")
         app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
