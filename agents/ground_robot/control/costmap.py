@@ -140,7 +140,8 @@ def obstacle_distance_m(
         d2 = float(dj * dj)
         np.minimum(out[:, dj:], g2[:, :-dj] + d2, out=out[:, dj:])
         np.minimum(out[:, :-dj], g2[:, dj:] + d2, out=out[:, :-dj])
-    return resolution_m * np.sqrt(out)
+    result: NDArray[np.float64] = resolution_m * np.sqrt(out)
+    return result
 
 
 def build_costmap(

@@ -37,6 +37,7 @@ Everything is pure: numpy only, randomness from the ``rng`` argument, no I/O.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -419,10 +420,17 @@ def pfmpepc_plan(
     rng: np.random.Generator,
     *,
     warm_start_pose: Any | None = None,
+    time_budget_s: float | None = None,
 ) -> LocalPlanResult:
     """One PF-MPEPC cycle: the command, the chosen equilibrium point, its predicted trajectory, J.
 
     ``warm_start_pose`` is last cycle's ``result.extras["equilibrium_pose_map"]`` (or None).
+    ``time_budget_s`` (the deadline of the cycle, from the call): when round 1 of the search
+    already used it, round 2 is skipped and the best of round 1 is returned
+    (``extras["rounds"] == 1``). None (default) keeps the result a pure function of the inputs.
+
+    The acceleration limit of the command is taken over one prediction step ``dt_s``, which is
+    the control period in both presets (T_h / H_p = 1 / f_c).
 
     Examples
     --------
@@ -440,6 +448,7 @@ def pfmpepc_plan(
     if dist_goal <= params.goal_tolerance_m:
         return LocalPlanResult(PlanStatus.GOAL_REACHED, _brake(v0, w0, params), None,
                                pose0[None, :].copy(), 0.0)
+    t_start = time.perf_counter() if time_budget_s is not None else 0.0
     field = obstacle_field_for(problem, params)
     noise = draw_prediction_noise(rng, params)
     n1, n2, n_elite = round_sizes(params)
@@ -448,7 +457,10 @@ def pfmpepc_plan(
     pred1 = predict(*args, cand1, field, params, noise)
     order = np.argsort(pred1.cost, kind="stable")
     cands, costs, colls, cmds = cand1, pred1.cost, pred1.collision_prob, pred1.command
-    if n2 > 0:
+    out_of_time = time_budget_s is not None and time.perf_counter() - t_start >= time_budget_s
+    rounds = 1
+    if n2 > 0 and not out_of_time:
+        rounds = 2
         cand2 = refine_candidates(rng, n2, cand1[order[:n_elite]], params)
         pred2 = predict(*args, cand2, field, params, noise)
         cands = np.concatenate([cand1, cand2])
@@ -480,5 +492,6 @@ def pfmpepc_plan(
             "equilibrium_pose_map": tuple(float(x) for x in ep_pose),
             "collision_prob": float(colls[best]),
             "cost_terms": tuple(float(x) for x in best_pred.terms[0]),
+            "rounds": rounds,
         },
     )

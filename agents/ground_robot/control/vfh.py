@@ -65,7 +65,8 @@ class VFHHistograms:
 
 
 def _sector_centres(n: int) -> FloatArray:
-    return -math.pi + (np.arange(n) + 0.5) * (2.0 * math.pi / n)
+    out: FloatArray = -math.pi + (np.arange(n, dtype=np.float64) + 0.5) * (2.0 * math.pi / n)
+    return out
 
 
 def _cells(problem: LocalPlanProblem, params: VFHParams) -> tuple[FloatArray, FloatArray]:

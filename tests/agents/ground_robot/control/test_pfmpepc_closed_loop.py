@@ -85,3 +85,13 @@ def test_wall_across_the_way_is_blocked_and_brakes():
                                         obstacle_points_xy_m=wall), params, np.random.default_rng(3))
     assert res.status is PlanStatus.BLOCKED
     assert res.command[0] == pytest.approx(0.4 - params.a_max_mps2 * params.dt_s)
+
+
+def test_time_budget_skips_the_refinement_round():
+    params = PFMPEPCParams(n_candidates=100, n_particles=20)
+    prob = LocalPlanProblem((0.0, 0.0, 0.0), (0.0, 0.0), (1.5, 0.0, 0.0))
+    full = pfmpepc_plan(prob, params, np.random.default_rng(4))
+    short = pfmpepc_plan(prob, params, np.random.default_rng(4), time_budget_s=0.0)
+    assert full.extras["rounds"] == 2 and full.n_evaluated == 100
+    assert short.extras["rounds"] == 1 and short.n_evaluated < 100
+    assert full.cost <= short.cost  # round 2 only adds candidates (same draws)
