@@ -14,7 +14,6 @@ import time
 import numpy as np
 
 from agents.ground_robot.control import LocalPlanProblem, PFMPEPCParams, pfmpepc_plan
-from agents.ground_robot.control import pfmpepc as pf
 from agents.ground_robot.control.reference import reference_plan
 
 
@@ -50,14 +49,8 @@ def main() -> None:
     def vec():
         return pfmpepc_plan(prob, params, np.random.default_rng(seed))
 
-    orig_predict = pf.predict
-
     def vec_numpy():
-        pf.predict = lambda *a, **k: orig_predict(*a, **{**k, "backend": "numpy"})
-        try:
-            return pfmpepc_plan(prob, params, np.random.default_rng(seed))
-        finally:
-            pf.predict = orig_predict
+        return pfmpepc_plan(prob, params, np.random.default_rng(seed), backend="numpy")
 
     def ref():
         return reference_plan(prob, params, np.random.default_rng(seed))

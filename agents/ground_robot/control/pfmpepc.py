@@ -421,6 +421,7 @@ def pfmpepc_plan(
     *,
     warm_start_pose: Any | None = None,
     time_budget_s: float | None = None,
+    backend: str = "numba",
 ) -> LocalPlanResult:
     """One PF-MPEPC cycle: the command, the chosen equilibrium point, its predicted trajectory, J.
 
@@ -428,6 +429,7 @@ def pfmpepc_plan(
     ``time_budget_s`` (the deadline of the cycle, from the call): when round 1 of the search
     already used it, round 2 is skipped and the best of round 1 is returned
     (``extras["rounds"] == 1``). None (default) keeps the result a pure function of the inputs.
+    ``backend`` selects the prediction path of :func:`predict` (same numbers either way).
 
     The acceleration limit of the command is taken over one prediction step ``dt_s``, which is
     the control period in both presets (T_h / H_p = 1 / f_c).
@@ -454,7 +456,7 @@ def pfmpepc_plan(
     n1, n2, n_elite = round_sizes(params)
     cand1 = sample_candidates(rng, n1, params, seed_candidates(problem, warm_start_pose))
     args = (pose0, (v0, w0), problem.goal_pose)
-    pred1 = predict(*args, cand1, field, params, noise)
+    pred1 = predict(*args, cand1, field, params, noise, backend=backend)
     order = np.argsort(pred1.cost, kind="stable")
     cands, costs, colls, cmds = cand1, pred1.cost, pred1.collision_prob, pred1.command
     out_of_time = time_budget_s is not None and time.perf_counter() - t_start >= time_budget_s
@@ -462,13 +464,14 @@ def pfmpepc_plan(
     if n2 > 0 and not out_of_time:
         rounds = 2
         cand2 = refine_candidates(rng, n2, cand1[order[:n_elite]], params)
-        pred2 = predict(*args, cand2, field, params, noise)
+        pred2 = predict(*args, cand2, field, params, noise, backend=backend)
         cands = np.concatenate([cand1, cand2])
         costs = np.concatenate([pred1.cost, pred2.cost])
         colls = np.concatenate([pred1.collision_prob, pred2.collision_prob])
         cmds = np.concatenate([pred1.command, pred2.command])
     best = int(np.argmin(costs))
-    best_pred = predict(*args, cands[best : best + 1], field, params, noise, keep_particles=True)
+    best_pred = predict(*args, cands[best : best + 1], field, params, noise, keep_particles=True,
+                        backend=backend)
     parts = best_pred.particles_xyth
     assert parts is not None
     xy = parts[0, :, :, :2]  # (H+1, M, 2)

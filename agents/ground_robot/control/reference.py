@@ -226,7 +226,10 @@ def reference_plan(
     *,
     warm_start_pose: Any | None = None,
 ) -> LocalPlanResult:
-    """Loop implementation of :func:`~.pfmpepc.pfmpepc_plan` (same rng calls, same order)."""
+    """Loop implementation of :func:`~.pfmpepc.pfmpepc_plan` (same rng calls, same order).
+
+    The returned trajectory carries the mean positions only (its heading column is NaN).
+    """
     v0, w0 = float(problem.robot_velocity[0]), float(problem.robot_velocity[1])
     rx, ry, rt = (float(v) for v in problem.robot_pose)
     gx, gy, gt = (float(v) for v in problem.goal_pose)
