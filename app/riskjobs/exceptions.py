@@ -1,0 +1,30 @@
+"""Typed exceptions of ``app.riskjobs``. Validation errors name the failing ``field`` and the ``reason``."""
+
+from __future__ import annotations
+
+__all__ = ["InvalidJobRequest", "InvalidTransition", "RiskJobError"]
+
+
+class RiskJobError(Exception):
+    """Base class of every error raised by ``app.riskjobs``."""
+
+
+class InvalidJobRequest(RiskJobError, ValueError):  # noqa: N818 (reads better at the call site)
+    """A risk-map request is invalid.
+
+    Parameters
+    ----------
+    field : str
+        Dotted path of the failing field in the request body, e.g. ``"area.polygon.coordinates"``.
+    reason : str
+        Human-readable reason.
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class InvalidTransition(RiskJobError):  # noqa: N818
+    """A job state change the state machine does not allow (e.g. succeeded -> running)."""
