@@ -187,7 +187,8 @@ class RiskMapRepository:
             meta["geometry"] = g.to_dict()
             meta["bands"] = sorted(bands)
             self._write_files(tmp, stored.version_id, g, total, bands, meta)
-            np.savez(tmp / "bands.npz", total=total, **bands)
+            arrays: dict[str, Any] = {"total": total, **bands}
+            np.savez(tmp / "bands.npz", **arrays)
             # meta.json last: its presence marks a complete folder (exists() checks it)
             (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True, default=str))
             _fsync_dir(tmp)
