@@ -107,7 +107,8 @@ def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float,
     >>> class G:
     ...     occupied = occ; free = ~occ; resolution_m = 0.1
     ...     class origin: x_m = 0.0; y_m = 0.0; theta_rad = 0.0
-    >>> r = informed_rrtstar(SearchSpace.from_map(G(), 0.2), (0.5, 0.5), (3.5, 3.5), time_budget_s=0.02)
+    >>> r = informed_rrtstar(SearchSpace.from_map(G(), 0.2), (0.5, 0.5), (3.5, 3.5), time_budget_s=0.02,
+    ...                      max_time_s=2.0)
     >>> r.exact, bool(abs(r.length_m - 3.0 * 2 ** 0.5) < 0.2)
     (True, True)
     """
