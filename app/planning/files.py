@@ -4,11 +4,12 @@ kept repair state, so a repair on another worker process (or after a restart) fi
 Layout::
 
     plans/<plan_id>/result.json            the offline result (public JSON)
-    plans/<plan_id>/mission.plan           QGroundControl export of the current path
-    plans/<plan_id>/state/<rev>/meta.json  repair state, revision rev (0 = offline plan)
+    plans/<plan_id>/mission.plan           QGroundControl export of the offline path
+    plans/<plan_id>/state/<rev>/meta.json  repair state; rev "0" = offline plan, else the repair id
     plans/<plan_id>/state/<rev>/grid.npz   Borderland's GridPathState arrays    (kind "borderland")
     plans/<plan_id>/state/<rev>/tree.pkl   the riskRRT^X / dynamic RRT* tree    (kind "tree")
     plans/<plan_id>/repairs/<repair_id>.json   a repair's public JSON
+    plans/<plan_id>/repairs/<repair_id>.plan   QGroundControl export of the repaired path
 
 Every write goes to a temporary file first, then ``os.replace``: a crashed worker leaves either the old or
 the new file, never half of one. Files are written only by this service (the pickle is trusted data).
@@ -36,6 +37,14 @@ __all__ = ["STATE_FORMAT", "PlanFiles", "check_id"]
 
 STATE_FORMAT = 1
 _ID_RE = re.compile(r"[0-9a-f]{8,64}")
+_REV_RE = re.compile(r"[0-9a-f]{1,64}")
+
+
+def _rev(revision: str | int) -> str:
+    r = str(revision)
+    if not _REV_RE.fullmatch(r):
+        raise ValueError(f"not a state revision: {revision!r}")
+    return r
 
 
 def check_id(ident: str) -> str:
@@ -106,10 +115,10 @@ class PlanFiles:
         return (self.dir / rel).is_file()
 
     # ---------------------------------------------------------------- repair state
-    def save_state(self, state: RepairState, revision: int) -> None:
+    def save_state(self, state: RepairState, revision: str | int) -> None:
         """Persist ``state`` as revision ``revision`` (files first, ``meta.json`` last: its presence marks
         a complete revision)."""
-        d = self.dir / "state" / str(int(revision))
+        d = self.dir / "state" / _rev(revision)
         meta: dict[str, Any] = {
             "format": STATE_FORMAT, "kind": state.kind, "planner": state.planner, "params": state.params,
             "seed": state.seed, "geometry": state.geometry.to_dict(), "problem": _problem_meta(state.problem),
@@ -132,9 +141,9 @@ class PlanFiles:
             _atomic_write(d / "tree.pkl", pickle.dumps(state.tree, protocol=pickle.HIGHEST_PROTOCOL))
         _atomic_write(d / "meta.json", json.dumps(meta).encode())
 
-    def load_state(self, revision: int) -> RepairState:
+    def load_state(self, revision: str | int) -> RepairState:
         """Revision ``revision`` of the kept state; :class:`StateMissing` if it is not on disk."""
-        d = self.dir / "state" / str(int(revision))
+        d = self.dir / "state" / _rev(revision)
         try:
             meta = json.loads((d / "meta.json").read_text())
             arrays = np.load(d / "grid.npz", allow_pickle=False)
@@ -158,5 +167,5 @@ class PlanFiles:
         return RepairState("tree", meta["planner"], meta["params"], problem, geometry, wps, tree=tree,
                            seed=int(meta["seed"]))
 
-    def has_state(self, revision: int) -> bool:
-        return (self.dir / "state" / str(int(revision)) / "meta.json").is_file()
+    def has_state(self, revision: str | int) -> bool:
+        return (self.dir / "state" / _rev(revision) / "meta.json").is_file()
