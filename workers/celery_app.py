@@ -15,11 +15,17 @@ from celery import Celery
 
 from app.settings import Settings
 
-TASK_MODULES = ["workers.tasks"]
+TASK_MODULES = ["workers.tasks", "workers.riskmap_tasks"]
 
 
 def create_celery(settings: Settings) -> Celery:
     """A Celery app on the settings' Redis, with late acks so a killed worker's job is redelivered."""
+    # unacked messages of a killed worker come back after the visibility timeout (risk-map jobs, issue 3)
+    visibility_s = float(os.environ.get("CLOUDNAV_VISIBILITY_TIMEOUT_S", "3600"))
+    transport = {"visibility_timeout": visibility_s}
+    if visibility_s < 600:  # sweep for abandoned messages often enough to matter
+        transport |= {"unacked_restore_interval": max(1, int(visibility_s // 2))}
+        transport |= {"unacked_restore_throttle": 1}
     celery = Celery("cloudnav", broker=settings.redis_url, backend=settings.redis_url, include=TASK_MODULES)
     celery.conf.update(
         task_serializer="json",
@@ -30,7 +36,7 @@ def create_celery(settings: Settings) -> Celery:
         worker_prefetch_multiplier=1,
         result_expires=24 * 3600,
         broker_connection_retry_on_startup=True,
-        broker_transport_options={"visibility_timeout": 3600},
+        broker_transport_options=transport,
         task_default_queue="cloudnav",
         worker_hijack_root_logger=False,
         broker_connection_timeout=3,

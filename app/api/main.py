@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
 
 # Route modules, each exposing ``router``; a capability adds its module here.
-ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet"]
+ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet", "app.api.routes.riskmaps"]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -62,6 +62,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(importlib.import_module(module).router)
     if WEB_DIR.is_dir():
         app.mount("/dashboard", StaticFiles(directory=WEB_DIR / "dashboard", html=True), name="dashboard")
+        app.mount("/riskmap", StaticFiles(directory=WEB_DIR / "riskmap", html=True), name="riskmap")
         app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
 
     @app.get("/", include_in_schema=False)

@@ -1,0 +1,201 @@
+"""The risk-map task: job id in, map version key out (thin: load, compute, store, report).
+
+Idempotent before ``acks_late``: the key is the content hash of the request, the repository write is
+atomic and content-addressed, and a job already stored is marked succeeded without recomputing. A
+worker killed mid-job (SIGKILL) leaves its message unacked; Redis hands it back after the
+``visibility_timeout`` (``CLOUDNAV_VISIBILITY_TIMEOUT_S``, see :func:`workers.celery_app.create_celery`)
+and the next attempt starts from the beginning (attempt + 1). The API also re-enqueues a running job
+whose heartbeat went stale (:data:`STALE_AFTER_S`), so a job survives a lost message too.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from celery import shared_task
+
+import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before create_schema)
+from app.riskjobs.jobs import JobRecord, JobState, advance
+from app.riskjobs.repository import RiskMapRepository
+from app.riskjobs.schema import JobLimits, validate_request
+from app.settings import Settings
+from app.store import Store
+from app.store.riskmaps import RiskJobStore
+
+log = logging.getLogger(__name__)
+
+TASK_NAME = "cloudnav.riskmap.build"
+HEARTBEAT_S = 1.0
+PROGRESS_MIN_INTERVAL_S = 0.2
+
+
+def shared_data_dir() -> Path:
+    """The third-party data folder (``CLOUDNAV_SHARED_DATA_DIR``, else ``<repo>/../shared/data``)."""
+    from app.mapdata.demo import default_data_dir
+
+    env = os.environ.get("CLOUDNAV_SHARED_DATA_DIR")
+    return Path(env) if env else default_data_dir()
+
+
+def stats_summary(stats: dict[str, Any]) -> dict[str, Any]:
+    """The compact statistics a job resource carries (the full ones are at ``/stats``)."""
+    return {
+        "forbidden_share": stats.get("forbidden_share"),
+        "elos_per_h": stats.get("elos_per_h"),
+        "bands": {
+            k: {m: v.get(m) for m in ("min", "max", "mean", "share_above_elos")}
+            for k, v in (stats.get("bands") or {}).items()
+        },
+    }
+
+
+def run_job(job_id: str, settings: Settings) -> str:
+    """Run one job to its end (the body of the task, callable without Celery)."""
+    store = Store(settings.resolved_database_url())
+    try:
+        store.create_schema()
+        jobs = RiskJobStore(store)
+        repo = RiskMapRepository(settings.data_dir / "riskmaps")
+        job = jobs.get(job_id)
+        if job is None:
+            raise KeyError(f"no risk-map job {job_id!r}")
+        if job.state is JobState.SUCCEEDED:
+            return job.version_id or job_id
+        if repo.exists(job_id):  # stored by an earlier attempt that died before marking success
+            return _succeed(jobs, repo, job_id)
+        attempt = job.attempt + 1
+        now = time.time()
+        started = jobs.update(
+            job_id,
+            lambda j: (
+                advance(
+                    j,
+                    JobState.RUNNING,
+                    now,
+                    percent=0.0,
+                    phase="starting",
+                    attempt=attempt,
+                    heartbeat_unix_s=now,
+                )
+                if not j.terminal
+                else None
+            ),
+        )
+        if started is None or started.terminal:
+            return job_id
+        return _compute(job_id, started, attempt, jobs, repo)
+    finally:
+        store.close()
+
+
+def _compute(job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo: RiskMapRepository) -> str:
+    from app.riskjobs.build import compute_map
+    from app.riskjobs.exceptions import InvalidJobRequest
+    from app.riskmap import MapInputError, PhysicsInputError
+
+    stop = threading.Event()
+    last = {"t": 0.0, "phase": ""}
+
+    def mine(j: JobRecord) -> bool:
+        return j.state is JobState.RUNNING and j.attempt == attempt
+
+    def beat() -> None:
+        while not stop.wait(HEARTBEAT_S):
+            t = time.time()
+            try:
+                jobs.update(
+                    job_id,
+                    lambda j, t=t: replace(j, heartbeat_unix_s=t) if mine(j) else None,  # not a state change
+                )
+            except Exception:  # a busy database: the next beat will do
+                log.debug("heartbeat of %s failed", job_id, exc_info=True)
+
+    def progress(pct: float, phase: str) -> None:
+        t = time.time()
+        if phase == last["phase"] and t - last["t"] < PROGRESS_MIN_INTERVAL_S:
+            return
+        last["t"], last["phase"] = t, phase
+        jobs.update(
+            job_id,
+            lambda j: (
+                advance(j, JobState.RUNNING, t, percent=pct, phase=phase, heartbeat_unix_s=t)
+                if mine(j)
+                else None
+            ),
+        )
+
+    hb = threading.Thread(target=beat, name=f"heartbeat-{job_id}", daemon=True)
+    hb.start()
+    try:
+        try:
+            spec = validate_request(job.request, JobLimits.from_env(), data_dir=shared_data_dir())
+            previous = repo.load(spec.base_version) if spec.base_version else None
+            stored = compute_map(spec, shared_data_dir(), progress, previous)
+            progress(96.0, "writing")
+            repo.save(stored)
+        except KeyError as exc:
+            return _fail(
+                jobs, job_id, attempt, {"field": "base_version", "reason": f"no stored version {exc}"}
+            )
+        except (InvalidJobRequest, MapInputError, PhysicsInputError) as exc:
+            return _fail(jobs, job_id, attempt, {"field": exc.field, "reason": exc.reason})
+        except Exception as exc:
+            log.exception("risk-map job %s failed", job_id)
+            _fail(jobs, job_id, attempt, {"field": None, "reason": f"{type(exc).__name__}: {exc}"})
+            raise
+    finally:
+        stop.set()
+        hb.join(timeout=5)
+    return _succeed(jobs, repo, job_id)
+
+
+def _succeed(jobs: RiskJobStore, repo: RiskMapRepository, job_id: str) -> str:
+    stored = repo.load(job_id)
+    meta = stored.meta
+    summary = stats_summary(meta.get("stats") or {})
+    jobs.record_version(
+        job_id,
+        job_id,
+        label=str(meta.get("label") or ""),
+        aircraft_id=str((meta.get("aircraft") or {}).get("id", "")),
+        previous_version=meta.get("previous_version"),
+        created_unix_s=float(meta.get("created_unix_s", time.time())),
+        summary=summary,
+    )
+    t = time.time()
+    jobs.update(
+        job_id,
+        lambda j: (
+            None
+            if j.state is JobState.SUCCEEDED
+            else advance(
+                j, JobState.SUCCEEDED, t, phase="done", version_id=job_id, summary=summary, error=None
+            )
+        ),
+    )
+    return job_id
+
+
+def _fail(jobs: RiskJobStore, job_id: str, attempt: int, error: dict[str, Any]) -> str:
+    t = time.time()
+    jobs.update(
+        job_id,
+        lambda j: (
+            advance(j, JobState.FAILED, t, phase="failed", error=error)
+            if j.state is JobState.RUNNING and j.attempt == attempt
+            else None
+        ),
+    )
+    return job_id
+
+
+@shared_task(name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=False)
+def build_riskmap(job_id: str) -> str:
+    """Build, store and register the risk map of job ``job_id``; returns its version key."""
+    return run_job(job_id, Settings())
