@@ -87,8 +87,9 @@ def test_differential_band_and_files_from(tmp_path):
     repo.save(second, files_from=extra)
     back = repo.load("v2")
     assert back.meta["previous_version"] == "v1"
-    expected = (np.where(second.total_per_h < 0, np.inf, second.total_per_h)
-                > np.where(first.total_per_h < 0, np.inf, first.total_per_h))
+    expected = np.where(second.total_per_h < 0, np.inf, second.total_per_h) > np.where(
+        first.total_per_h < 0, np.inf, first.total_per_h
+    )
     np.testing.assert_array_equal(back.bands["differential"], expected.astype(float))
     assert (repo.path("v2") / "note.txt").read_text() == "from the bundle"
     with rasterio.open(repo.path("v2") / "diff.tif") as ds:
