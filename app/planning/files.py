@@ -141,8 +141,10 @@ class PlanFiles:
             _atomic_write(d / "tree.pkl", pickle.dumps(state.tree, protocol=pickle.HIGHEST_PROTOCOL))
         _atomic_write(d / "meta.json", json.dumps(meta).encode())
 
-    def load_state(self, revision: str | int) -> RepairState:
-        """Revision ``revision`` of the kept state; :class:`StateMissing` if it is not on disk."""
+    def load_state(self, revision: str | int, *, with_tree: bool = True) -> RepairState:
+        """Revision ``revision`` of the kept state; :class:`StateMissing` if it is not on disk.
+
+        ``with_tree=False`` skips unpickling a tree (enough to check a repair request)."""
         d = self.dir / "state" / _rev(revision)
         try:
             meta = json.loads((d / "meta.json").read_text())
@@ -160,6 +162,9 @@ class PlanFiles:
                                  float(meta["k"]))
             return RepairState("borderland", meta["planner"], meta["params"], problem, geometry, wps,
                                grid=grid, seed=int(meta["seed"]))
+        if not with_tree:
+            return RepairState("tree", meta["planner"], meta["params"], problem, geometry, wps, tree=None,
+                               seed=int(meta["seed"]))
         try:
             tree = pickle.loads((d / "tree.pkl").read_bytes())
         except FileNotFoundError:

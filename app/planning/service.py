@@ -50,6 +50,7 @@ __all__ = [
     "TREE_PLANNERS",
     "LocalToWgs84",
     "PlanOutcome",
+    "PreparedRepair",
     "RepairOutcome",
     "RepairState",
     "ResolvedPlan",
@@ -58,6 +59,7 @@ __all__ = [
     "load_map",
     "locate",
     "plan_seed",
+    "prepare_repair",
     "resolve_plan",
     "result_public",
     "validate_planner",
@@ -228,7 +230,8 @@ def _make_state(resolved_planner: str, params: dict[str, ParamValue], problem: P
         return RepairState("tree", resolved_planner, params, problem, geometry, result.waypoints_cells,
                            tree=tree, seed=seed)
     if resolved_planner in GRID_PLANNERS and result.grid_path is not None and len(result.grid_path):
-        k = float(params.get("k") or 0.75) if resolved_planner == "riskastar" else 0.75
+        k_param = params.get("k") if resolved_planner == "riskastar" else None
+        k = 0.75 if k_param is None else float(k_param)
         gs = GridPathState(problem, risk_cost_grid(problem), np.asarray(result.grid_path), k)
         return RepairState("borderland", resolved_planner, params, problem, geometry, result.waypoints_cells,
                            grid=gs, seed=seed)
@@ -273,15 +276,19 @@ def _point_polyline_distance(p: NDArray[np.float64], poly: NDArray[np.float64]) 
     return float(np.hypot(q[:, 0] - p[0], q[:, 1] - p[1]).min())
 
 
-def execute_repair(
-    state: RepairState, req: RepairCreate, repo: MapRepository, registry: PlannerRegistry,
-) -> RepairOutcome:
-    """Repair the kept plan on the map ``req.map_version`` from ``req.position`` (Borderland or online).
+@dataclass(frozen=True, eq=False)
+class PreparedRepair:
+    """A repair request checked against the kept state and the new map."""
 
-    Raises :class:`UnknownMapVersion`, :class:`PlanRequestInvalid` (other grid, position off the kept
-    path), :class:`EndpointOutsideMap` / :class:`ForbiddenEndpoint` (``which="position"``). A goal cut off
-    or forbidden on the new map is a failed result (status ``no_path`` / ``goal_blocked``), not an error.
-    """
+    stored: Any
+    cell: tuple[int, int]
+    problem: PlanningProblem
+    rc_new: NDArray[np.float64]
+    path_index: int | None
+
+
+def prepare_repair(state: RepairState, req: RepairCreate, repo: MapRepository) -> PreparedRepair:
+    """Check a repair request (cheap: no planning); raises the errors listed in :func:`execute_repair`."""
     stored = load_map(repo, req.map_version)
     if not _same_grid(stored.geometry, state.geometry):
         raise PlanRequestInvalid("map_version", f"map '{req.map_version}' has another grid "
@@ -293,21 +300,40 @@ def execute_repair(
                           map_version=str(stored.version_id))
     rc_new = risk_cost_grid(new_problem)
     _check_flyable(new_problem, rc_new, cell, "position")
-    report: dict[str, Any] = {"method": "borderland" if state.kind == "borderland" else "online",
-                              "base_map_version": state.problem.map_version}
-    result: PlanResult
-    new_state: RepairState | None = None
+    idx = None
     if state.kind == "borderland":
-        gs = state.grid
-        if gs is None:
-            raise NotRepairable("the kept Borderland state has no path")
         rf = np.array(locate_float(geo, req.position))
         off = _point_polyline_distance(rf, np.asarray(state.waypoints_cells, dtype=np.float64))
         if off > OFF_PATH_TOLERANCE_CELLS:
             raise PlanRequestInvalid(
                 "position", f"position is {off * geo.cell_size_m:.0f} m off the kept path (tolerance "
                 f"{OFF_PATH_TOLERANCE_CELLS * geo.cell_size_m:.0f} m): plan anew", cause="position_off_path")
-        idx = int(np.argmin(np.hypot(*(gs.cells - np.array(cell)).T)))
+        if state.grid is not None:
+            idx = int(np.argmin(np.hypot(*(state.grid.cells - np.array(cell)).T)))
+    return PreparedRepair(stored, cell, new_problem, rc_new, idx)
+
+
+def execute_repair(
+    state: RepairState, req: RepairCreate, repo: MapRepository, registry: PlannerRegistry,
+) -> RepairOutcome:
+    """Repair the kept plan on the map ``req.map_version`` from ``req.position`` (Borderland or online).
+
+    Raises :class:`UnknownMapVersion`, :class:`PlanRequestInvalid` (other grid, position off the kept
+    path), :class:`EndpointOutsideMap` / :class:`ForbiddenEndpoint` (``which="position"``). A goal cut off
+    or forbidden on the new map is a failed result (status ``no_path`` / ``goal_blocked``), not an error.
+    """
+    prep = prepare_repair(state, req, repo)
+    stored, cell, new_problem, rc_new = prep.stored, prep.cell, prep.problem, prep.rc_new
+    geo = state.geometry
+    report: dict[str, Any] = {"method": "borderland" if state.kind == "borderland" else "online",
+                              "base_map_version": state.problem.map_version}
+    result: PlanResult
+    new_state: RepairState | None = None
+    if state.kind == "borderland":
+        gs = state.grid
+        if gs is None or prep.path_index is None:
+            raise NotRepairable("the kept Borderland state has no path")
+        idx = prep.path_index
         report["joined_path_at_cell"] = [int(v) for v in gs.cells[idx]]
         try:
             out = borderland_repair(gs, new_problem.risk_per_h, idx, map_version=str(stored.version_id),

@@ -1,0 +1,235 @@
+"""Plan routes: risk-aware planning jobs on stored risk maps, repairs on new map versions, ``.plan`` export.
+
+Thin: validate (pydantic for types and ranges, :mod:`app.planning.service` for what needs the map or the
+planner registry), record the job, hand it to a worker, return 202 with the job resource. Planning never
+runs in the API process (OMPL holds the GIL). 422 bodies have FastAPI's shape: ``detail[0].loc`` names the
+field, ``detail[0].type`` the cause (``start_outside_map``, ``goal_forbidden``, ``unknown_planner`` ...).
+"""
+
+from __future__ import annotations
+
+import io
+import uuid
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, status
+from fastapi.responses import JSONResponse
+
+import app.store.plans as _plan_tables  # noqa: F401  (registers the plan tables before create_schema)
+from app.api.auth import Principal, Role
+from app.api.deps import CeleryDep, Reader, SettingsDep, StoreDep, require
+from app.navigation import default_registry
+from app.planning.exceptions import PlanningServiceError, PlanRequestInvalid, StateMissing
+from app.planning.files import PlanFiles
+from app.planning.jobs import OFFLINE_REVISION
+from app.planning.maps import open_map_repository
+from app.planning.requests import PlanCreate, RepairCreate
+from app.planning.service import load_map, prepare_repair, resolve_plan
+from app.settings import Settings
+from app.store.plans import PlanRow, PlanStore, RepairRow
+
+router = APIRouter(prefix="/api/v1", tags=["plans"])
+
+PLAN_ROLES = frozenset({Role.OPERATOR, Role.SERVICE})
+PlanRequester = Annotated[Principal, Depends(require(PLAN_ROLES, "request plans"))]
+
+PLAN_TASK = "cloudnav.plan"
+REPAIR_TASK = "cloudnav.plan_repair"
+
+
+def _registry(request: Request) -> Any:
+    reg = getattr(request.app.state, "planner_registry", None)
+    if reg is None:
+        reg = default_registry()
+        request.app.state.planner_registry = reg
+    return reg
+
+
+def _unprocessable(exc: PlanRequestInvalid) -> JSONResponse:
+    return JSONResponse({"detail": [exc.as_detail()], "field": exc.field, "cause": exc.cause},
+                        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
+
+
+def _links(plan_id: str) -> dict[str, str]:
+    base = f"/api/v1/plans/{plan_id}"
+    return {"self": base, "mission_plan": f"{base}/mission.plan", "repair": f"{base}/repair",
+            "view": f"/plans/#plan={plan_id}"}
+
+
+def _plan_resource(row: PlanRow, settings: Settings, plans: PlanStore) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "id": row.plan_id, "status": row.status, "progress": row.progress, "name": row.name,
+        "map_version": row.map_version, "planner": row.planner, "created_unix_s": row.created_unix_s,
+        "updated_unix_s": row.updated_unix_s, "request": row.request, "error": row.error,
+        "state_revision": row.state_revision, "links": _links(row.plan_id), "result": None,
+    }
+    if row.result_key:
+        files = PlanFiles(settings.data_dir, row.plan_id)
+        if files.exists("result.json"):
+            out["result"] = files.read_json("result.json")
+    reps = plans.list_repairs(row.plan_id)
+    out["repairs"] = [_repair_resource(r, settings, with_result=False) for r in reps]
+    return out
+
+
+def _repair_resource(row: RepairRow, settings: Settings, *, with_result: bool = True) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "id": row.repair_id, "plan_id": row.plan_id, "status": row.status, "progress": row.progress,
+        "request": row.request, "base_revision": row.base_revision, "error": row.error,
+        "created_unix_s": row.created_unix_s,
+        "links": {"self": f"/api/v1/plans/{row.plan_id}/repairs/{row.repair_id}",
+                  "mission_plan": f"/api/v1/plans/{row.plan_id}/repairs/{row.repair_id}/mission.plan"},
+    }
+    if with_result:
+        out["result"] = None
+        files = PlanFiles(settings.data_dir, row.plan_id)
+        rel = f"repairs/{row.repair_id}.json"
+        if row.result_key and files.exists(rel):
+            out["result"] = files.read_json(rel)
+    return out
+
+
+def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRow:
+    row = plans.get_plan(plan_id) if len(plan_id) <= 32 else None
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no plan with id '{plan_id}'")
+    return row
+
+
+@router.get("/plans/planners", summary="Registered planners, their parameters (type, default, range)")
+def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
+    reg = _registry(request)
+    out = []
+    for name in reg.names():
+        info = reg.info(name)
+        out.append({
+            "name": name, "randomised": info.randomised, "doc": info.doc,
+            "repair": "borderland" if name in ("riskastar", "astar", "rastar") else (
+                "online" if name in ("riskrrtx", "dynamic_rrtstar") else None),
+            "params": [{"name": s.name, "type": s.kind.__name__, "default": s.default, "min": s.low,
+                        "max": s.high, "choices": list(s.choices) if s.choices else None, "doc": s.doc}
+                       for s in info.params],
+        })
+    return out
+
+
+@router.post("/plans", status_code=status.HTTP_202_ACCEPTED,
+             summary="Plan a flight on a stored risk map (runs on a worker; poll the returned job)")
+def create_plan(body: PlanCreate, request: Request, store: StoreDep, settings: SettingsDep,
+                celery: CeleryDep, who: PlanRequester) -> Any:
+    try:
+        resolve_plan(body, open_map_repository(settings.data_dir), _registry(request), seed=0)
+    except PlanRequestInvalid as exc:
+        return _unprocessable(exc)
+    plans = PlanStore(store)
+    plan_id = uuid.uuid4().hex
+    row = plans.create_plan(plan_id, body.model_dump(mode="json"), name=body.name, owner=who.name)
+    celery.send_task(PLAN_TASK, args=[plan_id])
+    return JSONResponse(_plan_resource(row, settings, plans), status_code=status.HTTP_202_ACCEPTED,
+                        headers={"Location": f"/api/v1/plans/{plan_id}"})
+
+
+@router.get("/plans", summary="Plans, newest first")
+def list_plans(
+    store: StoreDep, _: Reader, limit: int = Query(default=50, ge=1, le=500)
+) -> list[dict[str, Any]]:
+    return [{"id": r.plan_id, "status": r.status, "name": r.name, "planner": r.planner,
+             "map_version": r.map_version, "created_unix_s": r.created_unix_s, "summary": r.summary,
+             "links": _links(r.plan_id)} for r in PlanStore(store).list_plans(limit)]
+
+
+@router.get("/plans/{plan_id}", summary="One plan: job status, progress, and the result when done")
+def get_plan(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader) -> dict[str, Any]:
+    plans = PlanStore(store)
+    return _plan_resource(_plan_or_404(plans, plan_id), settings, plans)
+
+
+@router.get("/plans/{plan_id}/mission.plan", summary="QGroundControl .plan of the offline path")
+def get_mission_plan(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader) -> Response:
+    row = _plan_or_404(PlanStore(store), plan_id)
+    files = PlanFiles(settings.data_dir, row.plan_id)
+    if not files.exists("mission.plan"):
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            detail=f"plan '{plan_id}' is {row.status}: no flyable path to export")
+    return Response(files.read_text("mission.plan"), media_type="application/json",
+                    headers={"Content-Disposition": f'attachment; filename="cloudnav_{plan_id}.plan"'})
+
+
+@router.get("/plans/{plan_id}/riskmap.png",
+            summary="The risk map of a version as an image, one block of pixels per cell, row 0 north")
+def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader,
+                    version: str | None = Query(default=None, max_length=80)) -> Response:
+    from app.mapdata.outputs import render_preview
+
+    row = _plan_or_404(PlanStore(store), plan_id)
+    try:
+        stored = load_map(open_map_repository(settings.data_dir), version or row.map_version, "version")
+    except PlanRequestInvalid as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=exc.message) from None
+    rows, cols = stored.total_per_h.shape
+    s = max(1, min(8, 800 // max(rows, cols)))
+    img = render_preview(stored.total_per_h, scale=s).crop((0, 0, cols * s, rows * s))
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return Response(buf.getvalue(), media_type="image/png", headers={"Cache-Control": "max-age=3600"})
+
+
+@router.post("/plans/{plan_id}/repair", status_code=status.HTTP_202_ACCEPTED,
+             summary="Repair the plan on a new map version from the current position (Borderland or "
+                     "riskRRT^X online, on the kept state); optionally also plan from scratch")
+def create_repair(plan_id: str, body: RepairCreate, store: StoreDep, settings: SettingsDep,
+                  celery: CeleryDep, _: PlanRequester) -> Any:
+    plans = PlanStore(store)
+    row = _plan_or_404(plans, plan_id)
+    if row.state_revision is None:
+        why = "has not finished yet" if row.status in ("queued", "running") else (
+            "failed" if row.status == "failed" else
+            f"was made with {row.planner}, which keeps no repair state")
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"plan '{plan_id}' cannot be repaired: it {why}")
+    files = PlanFiles(settings.data_dir, plan_id)
+    try:
+        state = files.load_state(row.state_revision, with_tree=False)
+        prepare_repair(state, body, open_map_repository(settings.data_dir))
+    except PlanRequestInvalid as exc:
+        return _unprocessable(exc)
+    except StateMissing as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(exc)) from None
+    except PlanningServiceError as exc:  # pragma: no cover - defensive
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(exc)) from None
+    repair_id = uuid.uuid4().hex
+    rrow = plans.create_repair(repair_id, plan_id, body.model_dump(mode="json"), row.state_revision)
+    celery.send_task(REPAIR_TASK, args=[repair_id])
+    return JSONResponse(_repair_resource(rrow, settings), status_code=status.HTTP_202_ACCEPTED,
+                        headers={"Location": f"/api/v1/plans/{plan_id}/repairs/{repair_id}"})
+
+
+@router.get("/plans/{plan_id}/repairs/{repair_id}", summary="One repair: status, and the result when done")
+def get_repair(
+    plan_id: str, repair_id: str, store: StoreDep, settings: SettingsDep, _: Reader
+) -> dict[str, Any]:
+    plans = PlanStore(store)
+    _plan_or_404(plans, plan_id)
+    rrow = plans.get_repair(repair_id) if len(repair_id) <= 32 else None
+    if rrow is None or rrow.plan_id != plan_id:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"plan '{plan_id}' has no repair '{repair_id}'")
+    return _repair_resource(rrow, settings)
+
+
+@router.get("/plans/{plan_id}/repairs/{repair_id}/mission.plan", summary="QGroundControl .plan of a repair")
+def get_repair_mission_plan(plan_id: str, repair_id: str, store: StoreDep, settings: SettingsDep,
+                            _: Reader) -> Response:
+    plans = PlanStore(store)
+    _plan_or_404(plans, plan_id)
+    rrow = plans.get_repair(repair_id) if len(repair_id) <= 32 else None
+    if rrow is None or rrow.plan_id != plan_id:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"plan '{plan_id}' has no repair '{repair_id}'")
+    files = PlanFiles(settings.data_dir, plan_id)
+    rel = f"repairs/{repair_id}.plan"
+    if not files.exists(rel):
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            detail=f"repair '{repair_id}' is {rrow.status}: no path")
+    return Response(files.read_text(rel), media_type="application/json",
+                    headers={"Content-Disposition": f'attachment; filename="cloudnav_{repair_id}.plan"'})
+
+
+__all__ = ["OFFLINE_REVISION", "router"]
