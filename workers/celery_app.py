@@ -15,7 +15,7 @@ from celery import Celery
 
 from app.settings import Settings
 
-TASK_MODULES = ["workers.tasks", "workers.riskmap_tasks"]
+TASK_MODULES = ["workers.tasks", "workers.riskmap_tasks", "workers.planning_tasks"]
 
 
 def create_celery(settings: Settings) -> Celery:
