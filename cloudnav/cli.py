@@ -301,6 +301,9 @@ def cmd_up(args: argparse.Namespace) -> int:
             )
             return 1
         print(" ready", flush=True)
+        from cloudnav.demo_maps import submit_demo_maps_in_background
+
+        submit_demo_maps_in_background(base_url, token)
         if not args.no_fleet:
             lat0, lon0, alt0 = DEMO_HOME
             for i in range(args.uavs):
@@ -404,7 +407,7 @@ def _add_link_args(p: argparse.ArgumentParser) -> None:
 
 
 # Modules adding subcommands: each has ``register(subparsers)`` and sets ``func`` on its parsers.
-CLI_EXTENSIONS: list[str] = []
+CLI_EXTENSIONS: list[str] = ["cloudnav.riskmap_cli"]
 
 
 def build_parser() -> argparse.ArgumentParser:

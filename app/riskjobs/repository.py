@@ -33,7 +33,7 @@ import numpy as np
 
 from app.riskmap import ELOS_PER_H, EVENTS, MapGeometry
 
-__all__ = ["LAYER_BANDS", "RISK_BANDS", "RiskMapRepository", "StoredRiskMap"]
+__all__ = ["LAYER_BANDS", "RISK_BANDS", "RiskMapRepository", "StoredRiskMap", "write_version_files"]
 
 RISK_BANDS: tuple[str, ...] = ("total", *EVENTS)
 """Bands of ``raster.tif``, in order: the merged map (3.16) and the four event maps (3.2)."""
@@ -181,16 +181,7 @@ class RiskMapRepository:
                 for f in Path(files_from).iterdir():
                     if f.is_file():
                         shutil.copy2(f, tmp / f.name)
-            meta = dict(stored.meta)
-            meta.setdefault("created_unix_s", time.time())
-            meta["version_id"] = stored.version_id
-            meta["geometry"] = g.to_dict()
-            meta["bands"] = sorted(bands)
-            self._write_files(tmp, stored.version_id, g, total, bands, meta)
-            arrays: dict[str, Any] = {"total": total, **bands}
-            np.savez(tmp / "bands.npz", **arrays)
-            # meta.json last: its presence marks a complete folder (exists() checks it)
-            (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True, default=str))
+            write_version_files(tmp, stored)
             _fsync_dir(tmp)
             try:
                 os.rename(tmp, self.root / stored.version_id)
@@ -203,46 +194,71 @@ class RiskMapRepository:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
 
-    @staticmethod
-    def _write_files(
-        d: Path,
-        version_id: str,
-        g: MapGeometry,
-        total: np.ndarray,
-        bands: dict[str, np.ndarray],
-        meta: dict[str, Any],
-    ) -> None:
-        from app.mapdata.outputs import (
-            compute_statistics,
-            write_geotiff,
-            write_png_preview,
-            write_statistics_json,
-        )
 
-        elos = float(meta.get("elos_per_h", ELOS_PER_H))
-        risk = {"total": total, **{e: bands[e] for e in EVENTS if e in bands}}
-        layers = {k: bands[k] for k in LAYER_BANDS if k in bands}
-        units = "casualties per flight hour; -1 forbidden"
-        tags = {"version_id": version_id, "elos_per_h": elos, "units": units}
-        if not (d / "raster.tif").exists():
-            write_geotiff(d / "raster.tif", g, risk, tags=tags)
-        if layers and not (d / "layers.tif").exists():
-            write_geotiff(d / "layers.tif", g, layers, tags={"version_id": version_id})
-        if "differential" in bands and not (d / "diff.tif").exists():
-            write_geotiff(
-                d / "diff.tif",
-                g,
-                {"differential": bands["differential"]},
-                dtype="uint8",
-                tags={"version_id": version_id, "previous_version": str(meta.get("previous_version"))},
-            )
-        if not (d / "preview.png").exists():
-            write_png_preview(d / "preview.png", total, elos=elos)
-        if not (d / "stats.json").exists():
-            stats = meta.get("stats") or compute_statistics(
-                g, risk, layers=layers or None, elos_per_h=elos, version_id=version_id
-            )
-            meta["stats"] = stats
-            write_statistics_json(d / "stats.json", stats)
-        elif "stats" not in meta:
-            meta["stats"] = json.loads((d / "stats.json").read_text(encoding="utf-8"))
+def write_version_files(directory: Path, stored: StoredRiskMap) -> dict[str, Any]:
+    """Write the files of the layout above into ``directory`` (files already there are kept, except
+    ``bands.npz`` and ``meta.json``, written last); returns the meta written.
+
+    The repository writes through this into its temporary folder; the CLI writes a version straight
+    into an output folder with it.
+    """
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    g = stored.geometry
+    total = np.asarray(stored.total_per_h, dtype=np.float64)
+    bands = {k: np.asarray(v, dtype=np.float64) for k, v in stored.bands.items()}
+    meta = dict(stored.meta)
+    meta.setdefault("created_unix_s", time.time())
+    meta["version_id"] = stored.version_id
+    meta["geometry"] = g.to_dict()
+    meta["bands"] = sorted(bands)
+    _write_files(d, stored.version_id, g, total, bands, meta)
+    arrays: dict[str, Any] = {"total": total, **bands}
+    np.savez(d / "bands.npz", **arrays)
+    # meta.json last: its presence marks a complete folder (exists() checks it)
+    (d / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True, default=str))
+    return meta
+
+
+def _write_files(
+    d: Path,
+    version_id: str,
+    g: MapGeometry,
+    total: np.ndarray,
+    bands: dict[str, np.ndarray],
+    meta: dict[str, Any],
+) -> None:
+    from app.mapdata.outputs import (
+        compute_statistics,
+        write_geotiff,
+        write_png_preview,
+        write_statistics_json,
+    )
+
+    elos = float(meta.get("elos_per_h", ELOS_PER_H))
+    risk = {"total": total, **{e: bands[e] for e in EVENTS if e in bands}}
+    layers = {k: bands[k] for k in LAYER_BANDS if k in bands}
+    units = "casualties per flight hour; -1 forbidden"
+    tags = {"version_id": version_id, "elos_per_h": elos, "units": units}
+    if not (d / "raster.tif").exists():
+        write_geotiff(d / "raster.tif", g, risk, tags=tags)
+    if layers and not (d / "layers.tif").exists():
+        write_geotiff(d / "layers.tif", g, layers, tags={"version_id": version_id})
+    if "differential" in bands and not (d / "diff.tif").exists():
+        write_geotiff(
+            d / "diff.tif",
+            g,
+            {"differential": bands["differential"]},
+            dtype="uint8",
+            tags={"version_id": version_id, "previous_version": str(meta.get("previous_version"))},
+        )
+    if not (d / "preview.png").exists():
+        write_png_preview(d / "preview.png", total, elos=elos)
+    if not (d / "stats.json").exists():
+        stats = meta.get("stats") or compute_statistics(
+            g, risk, layers=layers or None, elos_per_h=elos, version_id=version_id
+        )
+        meta["stats"] = stats
+        write_statistics_json(d / "stats.json", stats)
+    elif "stats" not in meta:
+        meta["stats"] = json.loads((d / "stats.json").read_text(encoding="utf-8"))
