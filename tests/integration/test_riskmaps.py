@@ -375,3 +375,72 @@ def test_worker_killed_mid_job_is_redelivered_and_finishes(system):
     finally:
         mine.stop()
         system.start_worker()
+
+
+# ------------------------------------------------------------------------------------ the viewer
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@pytest.fixture
+def page():
+    if not os.path.exists(CHROMIUM):
+        pytest.fail("Debian chromium is not installed at /usr/bin/chromium (make test installs it)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, timeout=30_000)
+        try:
+            yield browser.new_page(viewport={"width": 1400, "height": 900})
+        finally:
+            browser.close()
+
+
+@pytest.mark.browser
+def test_viewer_layer_toggle_changes_the_picture_and_hover_reads_values(system, small_job, page):
+    job, _ = small_job
+    jid = job["id"]
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(f"{system.base_url}/riskmap/#token={TOKEN}&version={jid}")
+    page.wait_for_function(
+        "(id) => { const c = document.getElementById('map');"
+        " return c.dataset.ready === '1' && c.dataset.version === id; }",
+        arg=jid,
+        timeout=20_000,
+    )
+    assert page.locator("#version").input_value() == jid
+    assert page.locator("#scale").get_attribute("data-elos") == "shown"  # the ELOS on the colour scale
+    canvas = page.locator("#map")
+    first = canvas.screenshot()
+    page.locator('[data-testid="band-population_density_ppl_per_m2"]').check()
+    page.wait_for_function(
+        "() => document.getElementById('map').dataset.band === 'population_density_ppl_per_m2'"
+    )
+    second = canvas.screenshot()
+    assert first != second, "toggling to the population layer did not change the picture"
+    page.locator('[data-testid="band-ballistic"]').check()
+    page.wait_for_function("() => document.getElementById('map').dataset.band === 'ballistic'")
+    assert canvas.screenshot() not in (first, second)
+    # hover a cell: the readout shows its values; compare with the band served by the API
+    box = canvas.bounding_box()
+    page.mouse.move(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.6)
+    page.wait_for_function("() => document.getElementById('readout').dataset.cell !== undefined")
+    text = page.locator("#readout").inner_text()
+    assert "ballistic" in text and "/h" in text and "population" in text, text
+    r, c = (int(v) for v in page.locator("#readout").get_attribute("data-cell").split(","))
+    shape = (job["geometry"]["rows"], job["geometry"]["cols"])
+    expected = band(system, jid, "ballistic", shape)[r, c]
+    assert float(page.locator("#readout").get_attribute("data-value")) == pytest.approx(
+        float(expected), rel=1e-6
+    )
+    assert all(u.startswith(system.base_url) for u in requests), requests
