@@ -104,6 +104,10 @@ class DynamicPlannerParams:
         Steering range of Informed-RRT*.
     escape_radius_m : float
         How far from the robot a valid start is searched when the robot's own cell is blocked.
+    sensing_range_m : float
+        Sensed obstacles (scan points, people) farther than this from the robot are ignored: they are
+        beyond the on-board laser (5.5 m on the thesis' robot) and will have moved when the robot gets
+        there. ``inf`` keeps all.
     """
 
     robot_radius_m: float = 0.3
@@ -111,7 +115,7 @@ class DynamicPlannerParams:
     chi_max: float = 0.25
     loop_rate_hz: float = 10.0
     replan_budget_fraction: float = 0.5
-    replan_max_time_s: float = 1.0
+    replan_max_time_s: float = 0.5
     r_max_m: float = 1.0
     repair_samples: int = 48
     interp_step_m: float = 0.10
@@ -120,13 +124,14 @@ class DynamicPlannerParams:
     corner_m: float = 0.5
     range_m: float = 3.0
     escape_radius_m: float = 1.0
+    sensing_range_m: float = 6.0
 
     def __post_init__(self) -> None:
-        positive = ("person_radius_m", "loop_rate_hz", "replan_max_time_s", "r_max_m", "interp_step_m",
+        positive = ("person_radius_m", "sensing_range_m", "loop_rate_hz", "replan_max_time_s", "r_max_m", "interp_step_m",
                     "goal_tolerance_m", "shortcut_window_m", "range_m")
         for name in positive:
             v = getattr(self, name)
-            if not (v > 0.0 and math.isfinite(v)):
+            if not (v > 0.0 and (math.isfinite(v) or name == "sensing_range_m")):
                 raise InvalidParameter(name, f"must be > 0, got {v}")
         for name in ("robot_radius_m", "corner_m", "escape_radius_m"):
             v = getattr(self, name)
@@ -177,6 +182,14 @@ class LoopResult:
     def path_xy_m(self) -> FloatArray:
         """The path (empty on failure)."""
         return self.result.waypoints_xy_m
+
+    @property
+    def path_or_partial_xy_m(self) -> FloatArray:
+        """The path, or on failure the valid part of last loop's path from the robot (may be empty)."""
+        if self.result.ok:
+            return self.result.waypoints_xy_m
+        part = self.result.extras.get("partial_path_xy_m")
+        return np.zeros((0, 2)) if part is None else np.asarray(part, dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -365,7 +378,7 @@ class DynamicPlanner:
         self._components = lab
         self.goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
         self.path: FloatArray = np.zeros((0, 2))
-        self._seed = int(rng.integers(1, 2**31 - 1))
+        self._seed: int | None = int(rng.integers(1, 2**31 - 1))  # OMPL honours it once per process
         self.counts: dict[str, int] = {a.value: 0 for a in LoopAction}
 
     # ---- public ---------------------------------------------------------------------------------------
@@ -392,7 +405,7 @@ class DynamicPlanner:
         t0 = time.perf_counter()
         prm = self.params
         robot = np.asarray(robot_pose, dtype=np.float64).reshape(-1)[:2]
-        space = self._update_search_space(scan_points_xy_m, people)  # line 5
+        space = self._update_search_space(scan_points_xy_m, people, robot)  # line 5
         if float(np.hypot(*(robot - self.goal))) <= prm.goal_tolerance_m:
             self.path = np.zeros((0, 2))
             res = ground_success(space, robot[None], planner=self.name, params=self._params(),
@@ -406,9 +419,11 @@ class DynamicPlanner:
                 raise GoalBlocked(self._cell(self.goal))
             action, path, chi, nodes = self._plan(space, robot, start)
         except NavigationError as err:
+            partial = self._valid_prefix(space, robot)
             self.path = np.zeros((0, 2))
             res = ground_failure(err, planner=self.name, params=self._params(),
-                                 solve_time_s=time.perf_counter() - t0, nodes=nodes)
+                                 solve_time_s=time.perf_counter() - t0, nodes=nodes,
+                                 extras={"partial_path_xy_m": partial})
             return self._out(LoopAction.FAILED, chi, res, now_s, t0, space)
         path = postprocess(space, path, step_m=prm.interp_step_m, window_m=prm.shortcut_window_m,
                            corner_m=prm.corner_m)  # lines 15-17
@@ -428,12 +443,16 @@ class DynamicPlanner:
         self.counts[action.value] += 1
         return LoopResult(action, chi, res, float(now_s), time.perf_counter() - t0, space)
 
-    def _update_search_space(self, scan: NDArray[Any] | None, people: NDArray[Any] | None) -> SearchSpace:
+    def _update_search_space(self, scan: NDArray[Any] | None, people: NDArray[Any] | None,
+                             robot: FloatArray) -> SearchSpace:
+        rng_m = self.params.sensing_range_m
         pts = np.zeros((0, 2)) if scan is None else np.asarray(scan, dtype=np.float64).reshape(-1, 2)
+        pts = pts[np.hypot(*(pts - robot).T) <= rng_m]
         if people is None:
             return self.static.with_obstacles(pts)
         pp = np.asarray(people, dtype=np.float64)
         pp = pp.reshape(-1, pp.shape[-1]) if pp.size else np.zeros((0, 2))
+        pp = pp[np.hypot(pp[:, 0] - robot[0], pp[:, 1] - robot[1]) <= rng_m]
         radius = pp[:, 2] if pp.shape[1] >= 3 else np.full(len(pp), self.params.person_radius_m)
         return self.static.with_obstacles(pts, pp[:, :2], radius)
 
@@ -455,17 +474,29 @@ class DynamicPlanner:
             raise StartBlocked(self._cell(robot))
         return cand[int(np.argmax(ok))]
 
+    def _valid_prefix(self, space: SearchSpace, robot: FloatArray) -> FloatArray:
+        """The part of last loop's path from the robot up to its first invalid state or edge."""
+        old = self.path
+        if len(old) < 2 or not bool(space.states_valid(robot[None])[0]):
+            return np.zeros((0, 2))
+        k = self._nearest_index(old, robot)
+        rem = np.concatenate([robot[None], old[k + 1 :]])
+        sv, ev = check_path(space, rem)
+        bad = np.nonzero(~(sv[1:] & ev))[0]
+        end = int(bad[0]) + 1 if len(bad) else len(rem)
+        return rem[:end]
+
     def _cell(self, xy: FloatArray) -> tuple[int, int]:
         gx, gy = self.static.to_grid_cells(xy[None])
         return math.floor(gy[0]), math.floor(gx[0])
 
-    def _component(self, xy: FloatArray) -> int:
+    def _component(self, labels: NDArray[np.int32], xy: FloatArray) -> int:
         gx, gy = self.static.to_grid_cells(xy[None])
-        i, j = int(gy[0]), int(gx[0])
+        i, j = math.floor(gy[0]), math.floor(gx[0])
         rows, cols = self.static.shape
         if not (0 <= i < rows and 0 <= j < cols):
             return 0
-        return int(self._components[i, j])
+        return int(labels[i, j])
 
     def _plan(self, space: SearchSpace, robot: FloatArray, start: FloatArray
               ) -> tuple[LoopAction, FloatArray, float, int]:
@@ -491,13 +522,18 @@ class DynamicPlanner:
                 if repaired is not None:
                     return LoopAction.REPAIR, repaired, chi, 0
         # (7.6), empty path, or a failed repair: Informed-RRT* from scratch (lines 8-10)
-        cs, cg = self._component(start), self._component(self.goal)
+        cs, cg = self._component(self._components, start), self._component(self._components, self.goal)
         if cs == 0 or cg == 0 or cs != cg:
             raise NoPathFound("goal not connected to the robot in the static map")
+        lab, _ = label(space.blocked == 0)  # ~ms: saves a full time-out when people cut the way off
+        cs, cg = self._component(lab, start), self._component(lab, self.goal)
+        if cs == 0 or cs != cg:
+            raise NoPathFound("people or sensed obstacles cut the goal off from the robot")
         budget = prm.replan_budget_fraction * prm.period_s
         r = informed_rrtstar(space, start, self.goal, time_budget_s=budget,
                              max_time_s=max(budget, prm.replan_max_time_s), range_m=prm.range_m,
                              seed=self._seed)
+        self._seed = None
         if not r.exact:
             raise PlannerTimedOut(prm.replan_max_time_s, r.solve_time_s)
         return LoopAction.REPLAN, r.waypoints_xy_m, chi, r.n_vertices
