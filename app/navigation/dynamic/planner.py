@@ -127,8 +127,8 @@ class DynamicPlannerParams:
     sensing_range_m: float = 6.0
 
     def __post_init__(self) -> None:
-        positive = ("person_radius_m", "sensing_range_m", "loop_rate_hz", "replan_max_time_s", "r_max_m", "interp_step_m",
-                    "goal_tolerance_m", "shortcut_window_m", "range_m")
+        positive = ("person_radius_m", "sensing_range_m", "loop_rate_hz", "replan_max_time_s", "r_max_m",
+                    "interp_step_m", "goal_tolerance_m", "shortcut_window_m", "range_m")
         for name in positive:
             v = getattr(self, name)
             if not (v > 0.0 and (math.isfinite(v) or name == "sensing_range_m")):
