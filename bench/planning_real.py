@@ -80,8 +80,9 @@ def to_rrt_frame(risk: np.ndarray) -> np.ndarray:
     return np.where(ok, risk, np.inf)[::-1].copy()
 
 
-def free_point(risk_rrt: np.ndarray, cell: float, near_xy: tuple[float, float]) -> np.ndarray:
-    lab, _ = ndimage.label(np.isfinite(risk_rrt), structure=np.ones((3, 3)))
+def free_point(ok: np.ndarray, cell: float, near_xy: tuple[float, float]) -> np.ndarray:
+    """The centre of the cell of the largest connected region of ``ok`` nearest to ``near_xy``."""
+    lab, _ = ndimage.label(ok, structure=np.ones((3, 3)))
     big = np.argmax(np.bincount(lab.ravel())[1:]) + 1
     i, j = np.nonzero(lab == big)
     c = np.c_[(j + 0.5) * cell, (i + 0.5) * cell]
@@ -95,8 +96,11 @@ def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, n
     risk = to_rrt_frame(base)
     rows, cols = risk.shape
     geo = GridGeometry(0.0, 0.0, cell)
-    start = free_point(risk, cell, (0.15 * cols * cell, 0.15 * rows * cell))
-    goal = free_point(risk, cell, (0.85 * cols * cell, 0.85 * rows * cell))
+    ok = np.isfinite(risk)  # start and goal flyable on every map of the comparison
+    for m in scenarios.values():
+        ok &= np.isfinite(to_rrt_frame(m))
+    start = free_point(ok, cell, (0.15 * cols * cell, 0.15 * rows * cell))
+    goal = free_point(ok, cell, (0.85 * cols * cell, 0.85 * rows * cell))
     print(f"  start {start.round(1).tolist()} m, goal {goal.round(1).tolist()} m (ENU from the SW corner)")
     print(f"{'scn':>3} {'algorithm':<14} {'phase':<8} {'nodes':>7} {'time [s]':>10} {'cost':>12}")
     warm = RiskRRTX(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(0))
@@ -107,10 +111,6 @@ def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, n
     summary = []
     for scn, new_c in scenarios.items():
         new = to_rrt_frame(new_c)
-        if not (np.isfinite(new[int(start[1] // cell), int(start[0] // cell)])
-                and np.isfinite(new[int(goal[1] // cell), int(goal[0] // cell)])):
-            print(f"{scn:>3} (start or goal forbidden on the new map: skipped)")
-            continue
         for seed in range(seeds):
             t0 = time.perf_counter()
             x = RiskRRTX(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(seed))

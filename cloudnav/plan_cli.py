@@ -104,7 +104,7 @@ class _OneMap:
         return self.stored
 
     def exists(self, version_id: str) -> bool:
-        return version_id == self.stored.version_id
+        return bool(version_id == self.stored.version_id)
 
 
 def _latlon(text: str, what: str) -> dict[str, float]:

@@ -79,7 +79,7 @@ def _problem_meta(p: PlanningProblem) -> dict[str, Any]:
 
 def _problem_from(meta: dict[str, Any], risk: np.ndarray, geometry: MapGeometry) -> PlanningProblem:
     return PlanningProblem(
-        risk, float(meta["cell_size_m"]), tuple(meta["start_cell"]), tuple(meta["goal_cell"]),  # type: ignore[arg-type]
+        risk, float(meta["cell_size_m"]), tuple(meta["start_cell"]), tuple(meta["goal_cell"]),
         cruise_speed_mps=float(meta["cruise_speed_mps"]), turn_radius_m=meta["turn_radius_m"],
         start_heading_rad=meta["start_heading_rad"], goal_heading_rad=meta["goal_heading_rad"],
         elos_per_h=float(meta["elos_per_h"]), map_version=str(meta["map_version"]),

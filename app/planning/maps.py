@@ -148,4 +148,4 @@ def stored_map_class() -> type:
         from app.riskjobs.repository import StoredRiskMap as Theirs
     except ModuleNotFoundError:
         return StoredRiskMap
-    return Theirs  # type: ignore[no-any-return]
+    return Theirs

@@ -107,7 +107,9 @@ class PlanStore:
 
     def __init__(self, store: Store) -> None:
         self.store = store
-        Base.metadata.create_all(store.engine, tables=[PlanRecord.__table__, RepairRecord.__table__])
+        md = Base.metadata
+        tables = [md.tables[PlanRecord.__tablename__], md.tables[RepairRecord.__tablename__]]
+        Base.metadata.create_all(store.engine, tables=tables)
         self._sessions = sessionmaker(store.engine, expire_on_commit=False)
 
     @contextmanager
