@@ -29,7 +29,7 @@ up: install
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
-	$(BIN)/mypy protocol app/riskmap app/navigation
+	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control
 
 test: install browser
 	$(BIN)/ruff check .
