@@ -35,6 +35,16 @@ from protocol.messages import (
     decode,
     encode,
 )
+from protocol.robot import (
+    NavGoal,
+    Pose,
+    RobotControl,
+    RobotPath,
+    RobotScan,
+    TrackedPerson,
+    robot_key,
+    robot_pattern,
+)
 
 __all__ = [
     "AGENT_KINDS",
@@ -49,11 +59,17 @@ __all__ = [
     "LinkReport",
     "LinkState",
     "LinkThresholds",
+    "NavGoal",
     "Ping",
     "Pong",
+    "Pose",
     "RobotCommand",
+    "RobotControl",
+    "RobotPath",
+    "RobotScan",
     "RobotTelemetry",
     "Severity",
+    "TrackedPerson",
     "UavCommand",
     "UavTelemetry",
     "alive_key",
@@ -64,6 +80,8 @@ __all__ = [
     "event_key",
     "link_key",
     "parse_agent_key",
+    "robot_key",
+    "robot_pattern",
     "telemetry_key",
     "telemetry_pattern",
 ]
