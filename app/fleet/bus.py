@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 from pydantic import ValidationError
@@ -32,6 +32,9 @@ from protocol import (
     telemetry_pattern,
 )
 from protocol.keys import PREFIX, link_pattern
+from protocol.messages import Payload
+
+M = TypeVar("M", bound=Payload)
 
 log = logging.getLogger(__name__)
 
@@ -164,6 +167,29 @@ class CloudBus:
             s.put(key, data)
         except Exception as exc:
             log.debug("put %s failed: %s", key, exc)
+
+    def publish(self, key: str, message: Payload) -> None:
+        """Publish a protocol payload on ``key`` (dropped if the session is closed)."""
+        self._put(key, encode(message))
+
+    def subscribe(self, key_expr: str, model: type[M], callback: Callable[[str, M], None]) -> None:
+        """Validate every sample on ``key_expr`` into ``model`` and call ``callback(key, message)``.
+
+        Malformed samples are counted in ``rejected`` and logged. The subscription lives until :meth:`close`.
+        """
+        if self._session is None:
+            raise BusError("zenoh session is not open")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = decode(sample.payload.to_bytes(), model)
+            except ValidationError as exc:
+                self.rejected += 1
+                log.warning("%s on %s rejected: %s", model.__name__, sample.key_expr, exc)
+                return
+            callback(str(sample.key_expr), msg)
+
+        self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
 
     def ping(self, kind: str, agent_id: str, seq: int, sent_mono_s: float) -> None:
         self._put(
