@@ -28,7 +28,7 @@ from app.navigation.exceptions import PlanStatus
 from sim.robot.maps import OccupancyGrid, grid_from_rectangles, load_map
 
 sys.path.insert(0, str(Path(__file__).parent))
-from crowd_world import CrowdWorld, free_points  # noqa: E402
+from crowd_world import CrowdWorld, free_points
 
 R = 0.3
 EMPTY = np.zeros((0, 2))
