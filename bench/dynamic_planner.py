@@ -74,7 +74,8 @@ def main() -> None:
     ap.add_argument("--loops", type=int, default=200)
     ap.add_argument("--seeds", type=int, default=2)
     args = ap.parse_args()
-    maps = {"office": DATA / "g4s_office/g4s_y2.yaml", "museum": DATA / "collection_museum/collection1-cropped.yaml"}
+    maps = {"office": DATA / "g4s_office/g4s_y2.yaml",
+            "museum": DATA / "collection_museum/collection1-cropped.yaml"}
     print(f"{'map':7s} {'planner':24s} {'Hz':>6s} {'Hz(slow5%)':>10s} {'ok':>5s} {'minclr':>6s} "
           f"{'change_m':>8s} {'to_go_m':>7s}  keep/repair/replan/failed")
     for name, path in maps.items():

@@ -41,7 +41,8 @@ def test_cell_walk_agrees_with_dense_sampling() -> None:
     exact = s.segments_valid(a, b)
     ga = np.stack(s.to_grid_cells(a), 1)
     gb = np.stack(s.to_grid_cells(b), 1)
-    sampled = np.array([segment_valid_reference(s.blocked, tuple(p), tuple(q)) for p, q in zip(ga, gb, strict=True)])
+    sampled = np.array([segment_valid_reference(s.blocked, tuple(p), tuple(q))
+                        for p, q in zip(ga, gb, strict=True)])
     # sampling can only miss a clipped corner: never blocked where the exact walk says free
     assert not np.any(exact & ~sampled)
     assert np.mean(exact != sampled) < 0.02

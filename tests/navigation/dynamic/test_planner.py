@@ -124,7 +124,7 @@ def _plan_room(rng_seed: int = 0, **kw: float) -> tuple[DynamicPlanner, SearchSp
 
 
 def test_repair_when_a_person_steps_on_the_path() -> None:
-    pl, static, path = _plan_room()
+    pl, _static, path = _plan_room()
     person = path[len(path) // 2][None]
     out = pl.step(EMPTY, person, (1.0, 4.0, 0.0), 0.1)
     assert 0.0 < out.chi < pl.params.chi_max
@@ -187,7 +187,7 @@ def test_smoothing_keeps_clearance_and_rounds_corners() -> None:
 
 
 def test_interpolation_every_ten_centimetres() -> None:
-    pl, static, path = _plan_room()
+    _pl, static, path = _plan_room()
     d = np.hypot(*np.diff(path, axis=0).T)
     assert np.all(d[:-1] == pytest.approx(0.10, abs=1e-3)) and 0.0 < d[-1] <= 0.10 + 1e-9
     shortcut = local_shortcut(static, np.array([[1.0, 4.0], [3.0, 5.0], [5.0, 4.0], [11.0, 4.0]]),
