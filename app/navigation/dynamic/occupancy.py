@@ -109,7 +109,7 @@ def _cell_free(mask: Any, gx: float, gy: float) -> bool:
     i = int(gy)
     if i >= rows or j >= cols:
         return False
-    return mask[i, j] == 0
+    return bool(mask[i, j] == 0)
 
 
 @nb.njit(cache=True)

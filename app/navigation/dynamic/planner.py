@@ -472,7 +472,8 @@ class DynamicPlanner:
         ok = space.states_valid(cand)
         if not ok.any():
             raise StartBlocked(self._cell(robot))
-        return cand[int(np.argmax(ok))]
+        out: FloatArray = cand[int(np.argmax(ok))]
+        return out
 
     def _valid_prefix(self, space: SearchSpace, robot: FloatArray) -> FloatArray:
         """The part of last loop's path from the robot up to its first invalid state or edge."""
