@@ -100,7 +100,8 @@ def _compute(job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo
     from app.riskmap import MapInputError, PhysicsInputError
 
     stop = threading.Event()
-    last = {"t": 0.0, "phase": ""}
+    last_t = [0.0]
+    last_phase = [""]
 
     def mine(j: JobRecord) -> bool:
         return j.state is JobState.RUNNING and j.attempt == attempt
@@ -108,19 +109,20 @@ def _compute(job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo
     def beat() -> None:
         while not stop.wait(HEARTBEAT_S):
             t = time.time()
+
+            def touch(j: JobRecord, t: float = t) -> JobRecord | None:
+                return replace(j, heartbeat_unix_s=t) if mine(j) else None  # not a state change
+
             try:
-                jobs.update(
-                    job_id,
-                    lambda j, t=t: replace(j, heartbeat_unix_s=t) if mine(j) else None,  # not a state change
-                )
+                jobs.update(job_id, touch)
             except Exception:  # a busy database: the next beat will do
                 log.debug("heartbeat of %s failed", job_id, exc_info=True)
 
     def progress(pct: float, phase: str) -> None:
         t = time.time()
-        if phase == last["phase"] and t - last["t"] < PROGRESS_MIN_INTERVAL_S:
+        if phase == last_phase[0] and t - last_t[0] < PROGRESS_MIN_INTERVAL_S:
             return
-        last["t"], last["phase"] = t, phase
+        last_t[0], last_phase[0] = t, phase
         jobs.update(
             job_id,
             lambda j: (
@@ -195,7 +197,9 @@ def _fail(jobs: RiskJobStore, job_id: str, attempt: int, error: dict[str, Any]) 
     return job_id
 
 
-@shared_task(name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=False)
+@shared_task(  # type: ignore[untyped-decorator]
+    name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=False
+)
 def build_riskmap(job_id: str) -> str:
     """Build, store and register the risk map of job ``job_id``; returns its version key."""
     return run_job(job_id, Settings())
