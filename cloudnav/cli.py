@@ -278,6 +278,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     try:
         sup.start(ProcessSpec("api", [*me, "api"], env))
         sup.start(ProcessSpec("worker", worker_argv(args.concurrency), env))
+        sup.start(ProcessSpec("navigator", [*me, "navigator"], env))
         base_url = f"http://{args.host}:{args.port}"
         deadline = time.monotonic() + 60
         print("starting the API", end="", flush=True)
@@ -408,6 +409,7 @@ def _add_link_args(p: argparse.ArgumentParser) -> None:
 
 # Modules adding subcommands: each has ``register(subparsers)`` and sets ``func`` on its parsers.
 CLI_EXTENSIONS: list[str] = ["cloudnav.riskmap_cli"]
+CLI_EXTENSIONS.append("cloudnav.navigator_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
