@@ -11,6 +11,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+import numpy as np
+
 from protocol import LinkState
 
 
@@ -76,3 +78,23 @@ def arbitrate(
     if nearest_obstacle_m is not None and nearest_obstacle_m < config.stop_distance_m and v_mps > 0.0:
         return VelocityDecision(0.0, w_radps, source, StopReason.OBSTACLE)
     return VelocityDecision(v_mps, w_radps, source, None)
+
+
+def nearest_obstacle_ahead_m(ranges_m: object, angles_rad: object, robot_radius_m: float,
+                             half_angle_rad: float = 1.5707963267948966) -> float | None:
+    """Clearance (m) from the robot's disc to the nearest scan return within ``half_angle_rad`` of ahead.
+
+    ``ranges_m`` from the robot centre (``nan``/``inf`` for no return), ``angles_rad`` relative to the
+    heading. None when nothing is seen there.
+
+    >>> nearest_obstacle_ahead_m([1.0, 0.5, 2.0], [-0.5, 3.0, 0.5], 0.25)   # the 0.5 m return is behind
+    0.75
+    >>> nearest_obstacle_ahead_m([float("inf")], [0.0], 0.25) is None
+    True
+    """
+    r = np.asarray(ranges_m, dtype=float).reshape(-1)
+    a = np.asarray(angles_rad, dtype=float).reshape(-1)
+    ok = np.isfinite(r) & (np.abs(np.arctan2(np.sin(a), np.cos(a))) <= half_angle_rad)
+    if not ok.any():
+        return None
+    return float(r[ok].min()) - robot_radius_m

@@ -1,0 +1,242 @@
+"""Path following on board (thesis §9.2.2): the local planner drives the robot along the cloud's path.
+
+The target pose given to the local planner is the pose of the global path at a constant distance
+(``lookahead_m``) ahead of the robot's projection on it, so it changes at every step until the global
+goal is reached (§9.2.2, "the target of the PF-MPEPC changes at every step according to the global
+path"). Three local planners sit behind the same call: PF-MPEPC (Ch. 8, default), VFH+ [202] (Virgil,
+§9.3.2) and the plain waypoint follower (no obstacle avoidance; a baseline).
+
+Obstacles come from the scan end points (map frame) of the last ``memory_scans`` scans (so what
+left the 270 deg field of view is still known for a moment) and, optionally, from the people the
+robot tracks, predicted at constant velocity over the controller horizon. The obstacle memory is what
+the recovery behaviours clear (:meth:`PathNavigator.clear_obstacles`).
+
+Pure: numpy and the controller cores only; randomness from the ``rng`` given; no I/O.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.ground_robot.control import (
+    LocalPlanProblem,
+    PFMPEPCParams,
+    PlanStatus,
+    VFHParams,
+    VFHState,
+    local_goal_on_path,
+    pfmpepc_plan,
+    vfh_plan,
+)
+from agents.ground_robot.waypoints import FollowerLimits, follow
+
+__all__ = [
+    "LocalPlannerKind",
+    "NavState",
+    "NavStep",
+    "NavigationParams",
+    "PathNavigator",
+    "predict_people",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class LocalPlannerKind(enum.StrEnum):
+    """Which local planner follows the path."""
+
+    PFMPEPC = "pfmpepc"
+    VFH = "vfh"
+    FOLLOWER = "follower"
+
+
+class NavState(enum.StrEnum):
+    """What the navigator is doing (the ``state`` field of ``protocol.robot.RobotControl``)."""
+
+    IDLE = "idle"
+    FOLLOWING = "following"
+    GOAL_REACHED = "goal_reached"
+    BLOCKED = "blocked"
+
+
+@dataclass(frozen=True)
+class NavigationParams:
+    """Settings of the on-board path following.
+
+    ``robot_radius_m`` is written into the local planners' parameters (one robot, one radius).
+    ``sensing_range_m`` cuts scan points and people farther than that from the robot.
+    """
+
+    planner: LocalPlannerKind = LocalPlannerKind.PFMPEPC
+    lookahead_m: float = 1.0
+    goal_tolerance_m: float = 0.15
+    robot_radius_m: float = 0.25
+    person_radius_m: float = 0.25
+    sensing_range_m: float = 4.0
+    memory_scans: int = 3
+    pfmpepc: PFMPEPCParams = field(default_factory=PFMPEPCParams)
+    vfh: VFHParams = field(default_factory=VFHParams)
+    follower: FollowerLimits = field(default_factory=FollowerLimits)
+    time_budget_s: float | None = None
+    """Deadline of one PF-MPEPC cycle (None: fixed budget, result a pure function of the inputs)."""
+
+    def __post_init__(self) -> None:
+        if not self.lookahead_m > 0.0 or not self.goal_tolerance_m > 0.0:
+            raise ValueError("lookahead_m and goal_tolerance_m must be > 0")
+        if self.memory_scans < 1:
+            raise ValueError("memory_scans must be >= 1")
+
+
+@dataclass(frozen=True, eq=False)
+class NavStep:
+    """One navigation cycle: the command, the state, the local goal and the predicted trajectory."""
+
+    command: tuple[float, float]
+    state: NavState
+    local_goal: tuple[float, float, float] | None
+    predicted_xy_m: FloatArray
+    planner_status: PlanStatus | None = None
+    cost: float = math.nan
+
+
+def predict_people(xy_m: Any, vel_mps: Any, steps: int, dt_s: float) -> FloatArray:
+    """Constant-velocity prediction ``(P, steps + 1, 2)`` of tracked people, map frame.
+
+    >>> predict_people([[0.0, 0.0]], [[1.0, 0.0]], 2, 0.5)[0].tolist()
+    [[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]
+    >>> predict_people(np.zeros((0, 2)), np.zeros((0, 2)), 3, 0.1).shape   # nobody
+    (0, 4, 2)
+    """
+    p = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
+    k = np.arange(steps + 1, dtype=float)[None, :, None] * dt_s
+    out: FloatArray = p[:, None, :] + v[:, None, :] * k
+    return out
+
+
+class PathNavigator:
+    """Follows the newest global path with the chosen local planner.
+
+    Examples
+    --------
+    >>> nav = PathNavigator(NavigationParams(planner=LocalPlannerKind.FOLLOWER), np.random.default_rng(0))
+    >>> nav.step((0.0, 0.0, 0.0), (0.0, 0.0)).state.value          # no path yet
+    'idle'
+    >>> nav.set_path(np.array([[0.0, 0.0], [3.0, 0.0]]))
+    >>> s = nav.step((0.0, 0.0, 0.0), (0.0, 0.0)); s.state.value, s.command[0] > 0.0, s.local_goal
+    ('following', True, (1.0, 0.0, 0.0))
+    >>> nav.step((3.0, 0.05, 0.0), (0.0, 0.0)).state.value
+    'goal_reached'
+    """
+
+    def __init__(self, params: NavigationParams, rng: np.random.Generator) -> None:
+        self.params = params
+        self.rng = rng
+        self._pf = replace(params.pfmpepc, robot_radius_m=params.robot_radius_m)
+        self._vfh = replace(params.vfh, robot_radius_m=params.robot_radius_m)
+        self.path_xy_m: FloatArray = np.zeros((0, 2))
+        self.path_id: str | None = None
+        self.goal_theta_rad: float | None = None
+        self._memory: deque[FloatArray] = deque(maxlen=params.memory_scans)
+        self._warm: Any = None
+        self._vfh_state: VFHState | None = None
+        self.reached = False
+
+    # ------------------------------------------------------------------ path
+    def set_path(self, path_xy_m: Any, path_id: str | None = None, goal_theta_rad: float | None = None) -> None:
+        """Follow this path from now on (a new path id resets the goal-reached flag)."""
+        path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
+        if path_id != self.path_id or len(path) == 0:
+            self.reached = False
+            self._warm = None
+        self.path_xy_m = path
+        self.path_id = path_id
+        self.goal_theta_rad = goal_theta_rad
+
+    def clear_path(self) -> None:
+        """Stop following (no path)."""
+        self.path_xy_m = np.zeros((0, 2))
+        self.path_id = None
+        self.reached = False
+        self._warm = None
+
+    @property
+    def has_path(self) -> bool:
+        """Whether a non-empty path is being followed (and its goal not reached)."""
+        return len(self.path_xy_m) > 0 and not self.reached
+
+    # ------------------------------------------------------------- obstacles
+    def observe(self, scan_points_xy_m: Any, robot_xy_m: Any) -> None:
+        """Add one scan's end points (map frame) to the obstacle memory (cut at the sensing range)."""
+        pts = np.asarray(scan_points_xy_m, dtype=float).reshape(-1, 2)
+        r = np.asarray(robot_xy_m, dtype=float)[:2]
+        pts = pts[np.hypot(pts[:, 0] - r[0], pts[:, 1] - r[1]) <= self.params.sensing_range_m]
+        self._memory.append(pts)
+
+    def obstacle_points(self) -> FloatArray:
+        """All remembered scan end points ``(N, 2)``."""
+        if not self._memory:
+            return np.zeros((0, 2))
+        return np.concatenate(list(self._memory))
+
+    def clear_obstacles(self, robot_xy_m: Any = None, keep_radius_m: float | None = None) -> None:
+        """Recovery: forget remembered obstacles outside ``keep_radius_m`` of the robot, or all (None)."""
+        if keep_radius_m is None or robot_xy_m is None:
+            self._memory.clear()
+            return
+        r = np.asarray(robot_xy_m, dtype=float)[:2]
+        kept = [m[np.hypot(m[:, 0] - r[0], m[:, 1] - r[1]) <= keep_radius_m] for m in self._memory]
+        self._memory.clear()
+        self._memory.extend(kept)
+
+    # ------------------------------------------------------------------ step
+    def step(self, pose: tuple[float, float, float], velocity: tuple[float, float],
+             people_xy_m: Any = None, people_vel_mps: Any = None) -> NavStep:
+        """One cycle: the local goal on the path and the local planner's command.
+
+        ``pose`` (x_m, y_m, theta_rad) is the pose estimate; ``velocity`` (v_mps, w_radps) the base's.
+        People (optional) are ``(P, 2)`` positions and velocities in the map frame.
+        """
+        prm = self.params
+        here = np.array([[pose[0], pose[1]]])
+        if not self.has_path:
+            return NavStep((0.0, 0.0), NavState.GOAL_REACHED if self.reached else NavState.IDLE, None, here)
+        end = self.path_xy_m[-1]
+        if math.hypot(end[0] - pose[0], end[1] - pose[1]) <= prm.goal_tolerance_m:
+            self.reached = True
+            return NavStep((0.0, 0.0), NavState.GOAL_REACHED, None, here)
+        gx, gy, gth = local_goal_on_path(self.path_xy_m, pose[:2], prm.lookahead_m)
+        if self.goal_theta_rad is not None and math.hypot(gx - end[0], gy - end[1]) < 1e-9:
+            gth = self.goal_theta_rad
+        goal = (gx, gy, gth)
+        ppl = None
+        if people_xy_m is not None:
+            p = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
+            v = (np.zeros_like(p) if people_vel_mps is None
+                 else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
+            near = np.hypot(p[:, 0] - pose[0], p[:, 1] - pose[1]) <= prm.sensing_range_m
+            ppl = predict_people(p[near], v[near], self._pf.horizon_steps, self._pf.dt_s)
+        problem = LocalPlanProblem(tuple(float(x) for x in pose), (float(velocity[0]), float(velocity[1])),
+                                   goal, self.obstacle_points(), people_xy_m=ppl,
+                                   people_radius_m=prm.person_radius_m)
+        if prm.planner is LocalPlannerKind.FOLLOWER:
+            v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, prm.follower)
+            return NavStep((v_cmd, w_cmd), NavState.FOLLOWING, goal, np.array([[pose[0], pose[1]], [gx, gy]]))
+        if prm.planner is LocalPlannerKind.VFH:
+            res = vfh_plan(problem, self._vfh, self._vfh_state)
+            self._vfh_state = res.extras.get("state", self._vfh_state)
+        else:
+            res = pfmpepc_plan(problem, self._pf, self.rng, warm_start_pose=self._warm,
+                               time_budget_s=prm.time_budget_s)
+            self._warm = res.extras.get("equilibrium_pose_map")
+        state = NavState.BLOCKED if res.status is PlanStatus.BLOCKED else NavState.FOLLOWING
+        traj = np.asarray(res.trajectory, dtype=float)[:, :2]
+        return NavStep((float(res.command[0]), float(res.command[1])), state, goal, traj, res.status,
+                       float(res.cost))
