@@ -26,6 +26,7 @@ WEB_DIR = Path(__file__).resolve().parents[2] / "web"
 # Route modules, each exposing ``router``; a capability adds its module here.
 ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet", "app.api.routes.riskmaps"]
 ROUTE_MODULES.append("app.api.routes.plans")
+ROUTE_MODULES.append("app.api.routes.robot_nav")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -65,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.mount("/dashboard", StaticFiles(directory=WEB_DIR / "dashboard", html=True), name="dashboard")
         app.mount("/riskmap", StaticFiles(directory=WEB_DIR / "riskmap", html=True), name="riskmap")
         app.mount("/plans", StaticFiles(directory=WEB_DIR / "plans", html=True), name="plans")
+        app.mount("/robots", StaticFiles(directory=WEB_DIR / "robots", html=True), name="robots")
         app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
 
     @app.get("/", include_in_schema=False)
