@@ -26,11 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.ground_robot.control import (
+    CostmapParams,
     LocalPlanProblem,
     PFMPEPCParams,
     PlanStatus,
     VFHParams,
     VFHState,
+    build_costmap,
     local_goal_on_path,
     pfmpepc_plan,
     vfh_plan,
@@ -84,6 +86,10 @@ class NavigationParams:
     pfmpepc: PFMPEPCParams = field(default_factory=PFMPEPCParams)
     vfh: VFHParams = field(default_factory=VFHParams)
     follower: FollowerLimits = field(default_factory=FollowerLimits)
+    costmap: CostmapParams | None = field(
+        default_factory=lambda: CostmapParams(inflation_radius_m=0.55, decay_per_m=10.0))
+    """Inflation of the PF-MPEPC obstacle costmap built from the remembered scan points (ROS
+    costmap_2d-like: 0.55 m, cost_scaling_factor 10); None: the controller's own rolling costmap."""
     time_budget_s: float | None = None
     """Deadline of one PF-MPEPC cycle (None: fixed budget, result a pure function of the inputs)."""
 
@@ -150,7 +156,8 @@ class PathNavigator:
         self.reached = False
 
     # ------------------------------------------------------------------ path
-    def set_path(self, path_xy_m: Any, path_id: str | None = None, goal_theta_rad: float | None = None) -> None:
+    def set_path(self, path_xy_m: Any, path_id: str | None = None,
+                 goal_theta_rad: float | None = None) -> None:
         """Follow this path from now on (a new path id resets the goal-reached flag)."""
         path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
         if path_id != self.path_id or len(path) == 0:
@@ -196,6 +203,14 @@ class PathNavigator:
         self._memory.clear()
         self._memory.extend(kept)
 
+    def _costmap(self, pose: tuple[float, float, float], pts: FloatArray, cp: CostmapParams) -> Any:
+        """Square costmap around the robot, large enough for the horizon (v_max T_h + inflation)."""
+        cp = replace(cp, robot_radius_m=self.params.robot_radius_m)
+        half = self._pf.v_max_mps * self._pf.horizon_s + cp.inflation_radius_m + 0.25
+        n = math.ceil(2.0 * half / cp.resolution_m)
+        origin = (pose[0] - half, pose[1] - half)
+        return build_costmap(origin, (n, n), cp, obstacle_points_xy_m=pts)
+
     # ------------------------------------------------------------------ step
     def step(self, pose: tuple[float, float, float], velocity: tuple[float, float],
              people_xy_m: Any = None, people_vel_mps: Any = None) -> NavStep:
@@ -223,9 +238,14 @@ class PathNavigator:
                  else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
             near = np.hypot(p[:, 0] - pose[0], p[:, 1] - pose[1]) <= prm.sensing_range_m
             ppl = predict_people(p[near], v[near], self._pf.horizon_steps, self._pf.dt_s)
+        pts = self.obstacle_points()
+        costmap = None
+        if prm.planner is LocalPlannerKind.PFMPEPC and prm.costmap is not None:
+            costmap = self._costmap(pose, pts, prm.costmap)
+            pts = np.zeros((0, 2))
         problem = LocalPlanProblem(tuple(float(x) for x in pose), (float(velocity[0]), float(velocity[1])),
-                                   goal, self.obstacle_points(), people_xy_m=ppl,
-                                   people_radius_m=prm.person_radius_m)
+                                   goal, pts, people_xy_m=ppl, people_radius_m=prm.person_radius_m,
+                                   costmap=costmap)
         if prm.planner is LocalPlannerKind.FOLLOWER:
             v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, prm.follower)
             return NavStep((v_cmd, w_cmd), NavState.FOLLOWING, goal, np.array([[pose[0], pose[1]], [gx, gy]]))

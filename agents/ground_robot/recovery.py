@@ -133,7 +133,8 @@ class Recovery:
             return RecoveryAction.NONE
         if self.rotating:
             assert self._last_heading is not None
-            d = math.atan2(math.sin(heading_rad - self._last_heading), math.cos(heading_rad - self._last_heading))
+            turn = heading_rad - self._last_heading
+            d = math.atan2(math.sin(turn), math.cos(turn))
             self._turned_rad += abs(d)
             self._last_heading = heading_rad
             done = self._turned_rad >= p.rotate_angle_rad or now_s - self._started_s >= p.rotate_timeout_s

@@ -72,7 +72,8 @@ class EpisodeConfig:
     control_every: int = 2
     plan_every: int = 5
     goal_tolerance_m: float = 0.3
-    velocity: VelocityManagerConfig = field(default_factory=lambda: VelocityManagerConfig(stop_distance_m=0.1))
+    velocity: VelocityManagerConfig = field(
+        default_factory=lambda: VelocityManagerConfig(stop_distance_m=0.1))
     recovery: RecoveryParams = field(default_factory=RecoveryParams)
     stop_on_collision: bool = False
     people_from_scan_range_m: float = 4.0

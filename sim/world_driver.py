@@ -1,0 +1,230 @@
+"""The simulated world of a ground robot behind the agent's driver seam, stepped by its own physics thread.
+
+:class:`WorldDriver` owns a :class:`sim.robot.RobotWorld` (map, base, lidar, people, localisation) and
+steps it every ``world.dt_s / speedup`` seconds of wall time with the latest velocity command. It offers
+what ``agents.ground_robot.driver.BaseDriver`` asks for (``command_velocity``, ``read``, ``close``) and
+the sensor interface of the agent (``latest_scan``, ``people_seen``). The structural types are
+repeated here because the simulator never imports the agents (import-linter contract).
+
+:func:`build_world` makes the world the CLI asks for: a ROS map yaml, people ``none``,
+``replay:<scene>`` (ETH/UCY, placed in the map by a rigid transform) or ``social:<n>`` (social-force
+people walking between random free places, reacting to the robot).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import distance_transform_edt, label
+
+from sim.robot.base import DiffDriveBase, DiffDriveLimits, Pose2D
+from sim.robot.lidar import LaserScan, Lidar, LidarConfig
+from sim.robot.maps import OccupancyGrid, load_map
+from sim.robot.people import PedestrianReplay, PeopleState, RigidTransform2D, load_pedestrians
+from sim.robot.social_force import SocialForceCrowd
+from sim.robot.world import RobotObservation, RobotWorld
+
+__all__ = ["REPLAY_SCENES", "ScanReading", "SimReading", "WorldDriver", "build_world", "free_cells_xy"]
+
+FloatArray = NDArray[np.float64]
+
+REPLAY_SCENES: dict[str, str] = {
+    "zara01": "eth_ucy/crowds_zara01.txt",
+    "zara02": "eth_ucy/crowds_zara02.txt",
+    "hotel": "eth_ucy/biwi_hotel.txt",
+    "students003": "eth_ucy/students003.txt",
+    "students001": "eth_ucy/students001.txt",
+    "eth": "ewap_original/seq_eth/obsmat.txt",  # the README's ETH pitfall: not eth_ucy/biwi_eth.txt
+}
+
+
+@dataclass(frozen=True)
+class SimReading:
+    """Matches ``agents.ground_robot.driver.BaseReading`` (structural)."""
+
+    x_m: float
+    y_m: float
+    theta_rad: float
+    v_mps: float
+    w_radps: float
+    battery_pct: float
+
+
+@dataclass(frozen=True, eq=False)
+class ScanReading:
+    """The latest scan with the pose estimate it was taken at (map frame)."""
+
+    t_s: float
+    pose: Pose2D
+    scan: LaserScan
+
+
+class WorldDriver:
+    """A :class:`RobotWorld` stepped in a physics thread; the robot's driver and sensors.
+
+    Parameters
+    ----------
+    world : RobotWorld
+    speedup : float
+        World seconds per wall second (1.0: real time).
+    battery_drain_pct_per_h : float
+        Battery drain while moving.
+    autostart : bool
+        Start the physics thread at once (False: call :meth:`step` yourself, e.g. in tests).
+    """
+
+    def __init__(self, world: RobotWorld, speedup: float = 1.0, battery_drain_pct_per_h: float = 20.0,
+                 autostart: bool = True) -> None:
+        if not speedup > 0.0:
+            raise ValueError(f"speedup must be > 0, got {speedup}")
+        self.world = world
+        self.speedup = float(speedup)
+        self._lock = threading.Lock()
+        self._cmd = (0.0, 0.0)
+        self._battery = 100.0
+        self._drain_per_s = battery_drain_pct_per_h / 3600.0
+        self._obs: RobotObservation = world.observe()
+        self.collisions = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if autostart:
+            self.start()
+
+    def start(self) -> None:
+        """Start the physics thread."""
+        self._thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period = self.world.dt_s / self.speedup
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            self.step()
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -10 * period:  # fell far behind (a slow machine): do not try to catch up
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
+
+    def step(self) -> RobotObservation:
+        """Advance the world by one ``dt_s`` with the current command."""
+        with self._lock:
+            v, w = self._cmd
+        obs = self.world.step(v, w)
+        with self._lock:
+            self._obs = obs
+            self.collisions += int(obs.collided)
+            if obs.velocity != (0.0, 0.0):
+                self._battery = max(0.0, self._battery - self._drain_per_s * self.world.dt_s)
+        return obs
+
+    # ------------------------------------------------------------- driver seam
+    def command_velocity(self, v_mps: float, w_radps: float) -> None:
+        """Set the velocity command (the base clamps it and applies its acceleration limits)."""
+        if not (math.isfinite(v_mps) and math.isfinite(w_radps)):
+            raise ValueError(f"velocity command must be finite, got ({v_mps}, {w_radps})")
+        with self._lock:
+            self._cmd = (float(v_mps), float(w_radps))
+
+    def read(self) -> SimReading:
+        """Pose estimate (localisation) and velocity."""
+        with self._lock:
+            o = self._obs
+            battery = self._battery
+        p = o.pose_estimate
+        return SimReading(p.x_m, p.y_m, p.theta_rad, o.velocity[0], o.velocity[1], battery)
+
+    def close(self) -> None:
+        """Stop the base and the physics thread."""
+        self.command_velocity(0.0, 0.0)
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    # ---------------------------------------------------------------- sensors
+    def latest_scan(self) -> ScanReading:
+        """The last scan and the pose estimate it goes with."""
+        with self._lock:
+            o = self._obs
+        return ScanReading(o.time_s, o.pose_estimate, o.scan)
+
+    def people_seen(self, range_m: float = 5.5) -> PeopleState:
+        """People within ``range_m`` of the robot (a perfect tracker within the sensor range)."""
+        with self._lock:
+            o = self._obs
+        p = o.people
+        if p.ids.size == 0:
+            return p
+        est = o.pose_estimate
+        near = np.hypot(p.xy_m[:, 0] - est.x_m, p.xy_m[:, 1] - est.y_m) <= range_m
+        return PeopleState(p.ids[near], p.xy_m[near], p.vel_mps[near], p.radius_m[near])
+
+    def truth(self) -> RobotObservation:
+        """The last observation with the ground truth (for tests and metrics)."""
+        with self._lock:
+            return self._obs
+
+
+def free_cells_xy(grid: OccupancyGrid, clearance_m: float, component_of: tuple[float, float] | None = None
+                  ) -> FloatArray:
+    """Map-frame centres of free cells with at least ``clearance_m`` to any non-free cell, in the
+    connected free region of ``component_of`` (or the largest one)."""
+    blocked = grid.occupied | ~grid.free
+    dist = distance_transform_edt(~blocked) * grid.resolution_m
+    ok = dist >= clearance_m
+    lab, _ = label(ok)
+    if component_of is not None:
+        c, r = grid.world_to_grid(*component_of)
+        pick = int(lab[int(float(r) / grid.resolution_m), int(float(c) / grid.resolution_m)])
+    else:
+        sizes = np.bincount(lab.ravel())
+        sizes[0] = 0
+        pick = int(sizes.argmax())
+    rows, cols = np.nonzero(lab == pick) if pick else (np.zeros(0, int), np.zeros(0, int))
+    x, y = grid.cell_to_world(rows, cols)
+    return np.stack([np.asarray(x, float), np.asarray(y, float)], axis=1)
+
+
+def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: int = 0,
+                data_dir: str | Path | None = None, robot_radius_m: float = 0.25,
+                lidar: LidarConfig = LidarConfig(range_max_m=5.5), dt_s: float = 0.1) -> RobotWorld:
+    """The world of ``cloudnav agent robot --sim --map ... --people ...``.
+
+    ``people``: ``none``; ``social:<n>`` n social-force people between random free places at least 1.5 m
+    from the robot; ``replay:<scene>`` a scene of :data:`REPLAY_SCENES` whose data centre is placed on
+    the robot's free region centre (``data_dir`` is the shared pedestrians folder).
+    """
+    grid = load_map(map_yaml)
+    rng = np.random.default_rng(seed)
+    crowd: SocialForceCrowd | PedestrianReplay | None = None
+    kind, _, arg = people.partition(":")
+    if kind == "social":
+        n = int(arg)
+        if n < 0:
+            raise ValueError("social:<n> needs n >= 0")
+        free = free_cells_xy(grid, 0.5, (pose.x_m, pose.y_m))
+        far = free[np.hypot(free[:, 0] - pose.x_m, free[:, 1] - pose.y_m) > 1.5]
+        if len(far) == 0:
+            raise ValueError("no free place for people away from the robot")
+        starts = far[rng.choice(len(far), size=n)]
+        goals = free[rng.choice(len(free), size=n)]
+        crowd = SocialForceCrowd(starts, goals, grid=grid, rng=rng, sees_robot=True)
+    elif kind == "replay":
+        if arg not in REPLAY_SCENES:
+            raise ValueError(f"unknown replay scene {arg!r}; known: {sorted(REPLAY_SCENES)}")
+        if data_dir is None:
+            raise ValueError("replay people need data_dir (the shared pedestrians folder)")
+        tracks = load_pedestrians(Path(data_dir) / REPLAY_SCENES[arg])
+        centre = tracks.xy_m.mean(axis=0)
+        tf = RigidTransform2D.placing((float(centre[0]), float(centre[1])), (pose.x_m, pose.y_m))
+        crowd = PedestrianReplay(tracks, tf)
+    elif kind != "none":
+        raise ValueError(f"people must be none, replay:<scene> or social:<n>, got {people!r}")
+    base = DiffDriveBase(pose, DiffDriveLimits(), rng=rng)
+    return RobotWorld(grid, base, Lidar(lidar), rng, people=crowd, robot_radius_m=robot_radius_m, dt_s=dt_s)
