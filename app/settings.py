@@ -21,6 +21,7 @@ class Settings(BaseSettings):
         default=None, description="SQLAlchemy URL; default: SQLite under data_dir"
     )
     redis_url: str = "redis://127.0.0.1:6379/0"
+    celery_queue: str = Field(default="cloudnav", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="job queue")
     zenoh_listen: str = Field(
         default="tcp/127.0.0.1:7447", description="the router endpoint agents connect to"
     )

@@ -83,7 +83,9 @@ def cmd_api(args: argparse.Namespace) -> int:
     return 0
 
 
-def worker_argv(concurrency: int = 2) -> list[str]:
+def worker_argv(concurrency: int = 2, queue: str | None = None) -> list[str]:
+    """The Celery worker command line. Without ``queue`` the worker consumes the app's default queue, which
+    the worker process reads from its own environment (``CLOUDNAV_CELERY_QUEUE``)."""
     return [
         sys.executable,
         "-m",
@@ -93,8 +95,7 @@ def worker_argv(concurrency: int = 2) -> list[str]:
         "worker",
         "-l",
         "INFO",
-        "-Q",
-        "cloudnav",
+        *(["-Q", queue] if queue else []),
         "-c",
         str(concurrency),
         "--without-gossip",

@@ -37,7 +37,7 @@ def create_celery(settings: Settings) -> Celery:
         result_expires=24 * 3600,
         broker_connection_retry_on_startup=True,
         broker_transport_options=transport,
-        task_default_queue="cloudnav",
+        task_default_queue=settings.celery_queue,
         worker_hijack_root_logger=False,
         broker_connection_timeout=3,
         redis_socket_timeout=5,

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 
@@ -100,6 +101,8 @@ class System:
             "CLOUDNAV_ZENOH_LISTEN": self.zenoh,
             "CLOUDNAV_API_PORT": str(self.api_port),
             "CLOUDNAV_BOOTSTRAP_TOKEN": TOKEN,
+            # a queue of its own: several test sessions may share one Redis
+            "CLOUDNAV_CELERY_QUEUE": f"cloudnav-test-{uuid.uuid4().hex[:8]}",
             "OPENBLAS_NUM_THREADS": "1",
             "PYTHONUNBUFFERED": "1",
         }
