@@ -163,15 +163,45 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
 
     x, y, th = _floats(args.pose, 3, "--pose")
     anchor = MapAnchor(*_floats(args.anchor, 2, "--anchor")) if args.anchor else None
-    driver = SimulatedBaseDriver(Pose2D(x, y, th), seed=args.seed)
+    dock = _floats(args.dock, 3, "--dock") if args.dock else None
+    from typing import Any
+
+    driver: Any
+    navigator = None
+    if args.map:
+        import numpy as np
+
+        from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, PathNavigator
+        from sim.robot.world import disc_hits_cells
+        from sim.world_driver import WorldDriver, build_world
+
+        map_path = Path(args.map)
+        if not map_path.is_file():
+            raise CliError(f"--map: no such map yaml: {map_path}")
+        data_dir = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pedestrians"
+        try:
+            world = build_world(map_path, Pose2D(x, y, th), args.people, seed=args.seed, data_dir=data_dir)
+        except (ValueError, OSError) as exc:
+            raise CliError(f"--map/--people: {exc}") from exc
+        if disc_hits_cells(world.grid, x, y, world.robot_radius_m, unknown_is_obstacle=True):
+            raise CliError(f"--pose {args.pose}: the robot is not in free space of {map_path.name}")
+        driver = WorldDriver(world, speedup=args.speedup)
+        navigator = PathNavigator(NavigationParams(planner=LocalPlannerKind(args.local_planner)),
+                                  np.random.default_rng(args.seed))
+    else:
+        driver = SimulatedBaseDriver(Pose2D(x, y, th), seed=args.seed)
     agent = RobotAgent(
         args.id,
         driver,
         _link_config(args, "robot"),
-        map_id=args.map_id,
+        map_id=args.map_id or (Path(args.map).parent.name if args.map else ""),
         anchor=anchor,
         telemetry_rate_hz=args.rate,
+        sensors=driver if navigator is not None else None,
+        navigator=navigator,
+        dock_pose=(dock[0], dock[1], dock[2]) if dock else None,
     )
+    agent.warm_up()
     if args.patrol:
         pts = [list(_floats(p, 2, "--patrol point")) for p in args.patrol.split(";") if p.strip()]
         agent.handle_command(
@@ -349,7 +379,10 @@ def cmd_up(args: argparse.Namespace) -> int:
                 )
             for j in range(args.robots):
                 rid = f"robot-{j + 1}"
-                patrol = ";".join(f"{x + 3 * j},{y}" for x, y in DEMO_PATROL)
+                # the real G4S office map (STRANDS), free start poses in its corridor, a few walking people
+                office = Path(__file__).resolve().parents[1].parent / "shared/data/maps/g4s_office"
+                office = office / "g4s_y2.yaml"
+                rx, ry = [(-1.1, 7.3), (4.3, 4.6), (7.4, 7.3)][j % 3]
                 sup.start(
                     ProcessSpec(
                         f"agent-{rid}",
@@ -360,9 +393,13 @@ def cmd_up(args: argparse.Namespace) -> int:
                             "--id",
                             rid,
                             "--sim",
-                            f"--pose={3 * j},0,0",
+                            f"--map={office}",
+                            "--map-id=g4s_office",
+                            "--people=social:3",
+                            f"--seed={j}",
+                            f"--pose={rx},{ry},0",
+                            f"--dock={rx},{ry},0",
                             f"--anchor={DEMO_ROBOT_ANCHOR[0]},{DEMO_ROBOT_ANCHOR[1]}",
-                            f"--patrol={patrol}",
                             "--cloud",
                             zenoh_endpoint,
                         ],
@@ -457,9 +494,14 @@ def build_parser() -> argparse.ArgumentParser:
     ar.add_argument("--sim", action="store_true", help="drive the simulated base")
     ar.add_argument("--pose", default="0,0,0", help="initial pose x,y,theta (m, m, rad)")
     ar.add_argument("--anchor", default=None, help="lat,lon of the map origin (for the fleet map)")
-    ar.add_argument("--map-id", default="")
+    ar.add_argument("--map-id", default="", help="map id reported to the cloud (default: the map's folder)")
     ar.add_argument("--patrol", default=None, help="patrol waypoints 'x,y;x,y;...' (m)")
     ar.add_argument("--seed", type=int, default=0)
+    ar.add_argument("--map", default=None, help="ROS map yaml: simulate the robot's world (lidar, people)")
+    ar.add_argument("--people", default="none", help="with --map: none | replay:<scene> | social:<n>")
+    ar.add_argument("--local-planner", default="pfmpepc", choices=["pfmpepc", "vfh", "follower"])
+    ar.add_argument("--dock", default=None, help="dock pose x,y,theta (m, m, rad) for the dock command")
+    ar.add_argument("--speedup", type=float, default=1.0, help="with --map: world seconds per wall second")
     _add_link_args(ar)
     ar.set_defaults(func=cmd_agent_robot)
 
