@@ -34,6 +34,7 @@ lint: install
 test: install browser
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
+	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control
 	$(BIN)/python -m pytest
 
 bench: install
