@@ -32,6 +32,19 @@ log = logging.getLogger(__name__)
 
 TASK_NAME = "cloudnav.riskmap.build"
 HEARTBEAT_S = 1.0
+FRESH_HEARTBEAT_S = 5.0
+"""A running job whose heartbeat is younger than this belongs to a live worker (duplicates wait)."""
+MAX_RETRIES = 120
+
+
+class RetryLater(Exception):  # noqa: N818
+    """This delivery cannot run the job now (unknown here, or a live worker has it): retry later."""
+
+    def __init__(self, reason: str, countdown_s: float) -> None:
+        super().__init__(reason)
+        self.countdown_s = countdown_s
+
+
 PROGRESS_MIN_INTERVAL_S = 0.2
 
 
@@ -64,31 +77,41 @@ def run_job(job_id: str, settings: Settings) -> str:
         repo = RiskMapRepository(settings.data_dir / "riskmaps")
         job = jobs.get(job_id)
         if job is None:
-            raise KeyError(f"no risk-map job {job_id!r}")
+            # not in this worker's store: a broker shared with another deployment; let another worker
+            # have it (the message is re-published; after the retries the API's re-enqueue is the net)
+            raise RetryLater(f"no risk-map job {job_id!r} in this worker's store", 1.0)
         if job.state is JobState.SUCCEEDED:
             return job.version_id or job_id
         if repo.exists(job_id):  # stored by an earlier attempt that died before marking success
             return _succeed(jobs, repo, job_id)
-        attempt = job.attempt + 1
         now = time.time()
-        started = jobs.update(
-            job_id,
-            lambda j: (
-                advance(
-                    j,
-                    JobState.RUNNING,
-                    now,
-                    percent=0.0,
-                    phase="starting",
-                    attempt=attempt,
-                    heartbeat_unix_s=now,
-                )
-                if not j.terminal
-                else None
-            ),
-        )
-        if started is None or started.terminal:
-            return job_id
+        claimed: list[JobRecord] = []
+
+        def claim(j: JobRecord) -> JobRecord | None:
+            if j.terminal:
+                return None
+            if j.state is JobState.RUNNING and now - (j.heartbeat_unix_s or 0.0) < FRESH_HEARTBEAT_S:
+                return None  # a live worker has it: this delivery is a duplicate
+            new = advance(
+                j,
+                JobState.RUNNING,
+                now,
+                percent=0.0,
+                phase="starting",
+                attempt=j.attempt + 1,
+                heartbeat_unix_s=now,
+            )
+            claimed.append(new)
+            return new
+
+        current = jobs.update(job_id, claim)
+        if not claimed:
+            if current is not None and current.terminal:
+                return current.version_id or job_id
+            # look again when that worker's heartbeat would have gone stale if it died
+            raise RetryLater(f"job {job_id} is running on a live worker", FRESH_HEARTBEAT_S)
+        started = claimed[0]
+        attempt = started.attempt
         return _compute(job_id, started, attempt, jobs, repo)
     finally:
         store.close()
@@ -198,8 +221,12 @@ def _fail(jobs: RiskJobStore, job_id: str, attempt: int, error: dict[str, Any]) 
 
 
 @shared_task(  # type: ignore[untyped-decorator]
-    name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=False
+    bind=True, name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=False
 )
-def build_riskmap(job_id: str) -> str:
+def build_riskmap(self: Any, job_id: str) -> str:
     """Build, store and register the risk map of job ``job_id``; returns its version key."""
-    return run_job(job_id, Settings())
+    try:
+        return run_job(job_id, Settings())
+    except RetryLater as exc:
+        log.info("risk-map job %s: %s; retrying in %.0f s", job_id, exc, exc.countdown_s)
+        raise self.retry(countdown=exc.countdown_s, max_retries=MAX_RETRIES, exc=exc) from None

@@ -20,7 +20,7 @@ class FakeCelery:
     def __init__(self) -> None:
         self.sent: list[tuple[str, list[str]]] = []
 
-    def send_task(self, name: str, args: list[str], queue: str) -> None:
+    def send_task(self, name: str, args: list[str]) -> None:
         self.sent.append((name, args))
 
 

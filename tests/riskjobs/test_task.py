@@ -99,3 +99,26 @@ def test_failure_is_recorded_with_the_field_and_resubmission_requeues(env):
     assert j.state is JobState.FAILED and j.error["field"] == "base_version"
     again, enqueue = jobs.submit("badjob", bad_request)
     assert enqueue and again.state is JobState.QUEUED and again.error is None
+
+
+def test_unknown_job_and_live_duplicates_retry_later_stale_ones_take_over(env):
+    import time
+
+    from app.riskjobs.jobs import advance
+
+    settings, jobs, repo = env
+    with pytest.raises(riskmap_tasks.RetryLater):  # a message of another deployment's store
+        riskmap_tasks.run_job("not-here", settings)
+    spec, _, _ = _submit(jobs, TINY)
+    now = time.time()
+    jobs.update(spec.key, lambda j: advance(j, JobState.RUNNING, now, attempt=1, heartbeat_unix_s=now))
+    with pytest.raises(riskmap_tasks.RetryLater) as ei:  # a live worker has it: this delivery waits
+        riskmap_tasks.run_job(spec.key, settings)
+    assert ei.value.countdown_s == riskmap_tasks.FRESH_HEARTBEAT_S
+    assert jobs.get(spec.key).attempt == 1
+    old = now - 2 * riskmap_tasks.FRESH_HEARTBEAT_S
+    jobs.update(spec.key, lambda j: advance(j, JobState.RUNNING, old, heartbeat_unix_s=old))
+    riskmap_tasks.run_job(spec.key, settings)  # that worker died: this attempt takes over
+    done = jobs.get(spec.key)
+    assert done.state is JobState.SUCCEEDED and done.attempt == 2
+    assert repo.exists(spec.key)

@@ -62,7 +62,7 @@ def _repo(settings: Settings) -> RiskMapRepository:
 
 
 def _enqueue(celery: Any, job_id: str) -> None:
-    celery.send_task(TASK_NAME, args=[job_id], queue="cloudnav")
+    celery.send_task(TASK_NAME, args=[job_id])  # to the app's default queue (settings.celery_queue)
 
 
 def _job_or_404(jobs: RiskJobStore, job_id: str) -> JobRecord:
