@@ -34,6 +34,7 @@ import planning as grid_bench  # noqa: E402  (bench/planning.py)
 import planning_rrt as rrt_bench  # noqa: E402  (bench/planning_rrt.py)
 
 from app.mapdata.demo import helsinki_layers, milan_layers  # noqa: E402
+from app.navigation import PlanningProblem, riskastar  # noqa: E402
 from app.navigation.dynamic_rrt import DynamicRRTStar, DynamicRRTStarParams  # noqa: E402
 from app.navigation.ompl_rrt import ompl_rrtstar_subprocess  # noqa: E402
 from app.navigation.risk_integral import GridGeometry  # noqa: E402
@@ -89,9 +90,57 @@ def free_point(ok: np.ndarray, cell: float, near_xy: tuple[float, float]) -> np.
     return c[np.argmin(np.hypot(c[:, 0] - near_xy[0], c[:, 1] - near_xy[1]))]
 
 
+def grow_to(tree: RiskRRTX, nodes: int, chunk: int = 2000, max_samples: int = 400_000) -> int:
+    """Sample until the tree holds ``nodes`` nodes (Table 4.6 counts tree nodes); return the samples used.
+    On a fragmented real map most samples fall in forbidden cells and join the invalid set instead."""
+    used = 0
+    while tree.n_nodes < nodes and used < max_samples:
+        tree.offline(chunk)
+        used += chunk
+    return used
+
+
+def _dynamic_job(risk: np.ndarray, new: np.ndarray, cell: float, start: np.ndarray, goal: np.ndarray,
+                 samples: int, seed: int) -> tuple[float, int, float, float, int, float]:
+    geo = GridGeometry(0.0, 0.0, cell)
+    t0 = time.perf_counter()
+    d = DynamicRRTStar(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(seed),
+                       DynamicRRTStarParams(regrow_samples=samples * 2 // 5))
+    done = 0
+    while done < samples:
+        d.offline(min(2000, samples - done))
+        done += 2000
+    pd = d.plan_from(start)
+    t_off = time.perf_counter() - t0
+    n_off = d.n_nodes
+    t0 = time.perf_counter()
+    qd = d.online(start, new)
+    return t_off, n_off, pd.cost_casualties, time.perf_counter() - t0, d.n_nodes, qd.cost_casualties
+
+
+def run_dynamic(timeout_s: float, *args: object) -> tuple[float, int, float, float, int, float] | str:
+    """dynamic RRT* in a spawn process with a time limit (it stalls or dies on these maps: see the report);
+    a string says what went wrong."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    ex = cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+    fut = ex.submit(_dynamic_job, *args)
+    try:
+        return fut.result(timeout=timeout_s)
+    except cf.TimeoutError:
+        for p in list(getattr(ex, "_processes", {}).values()):
+            p.kill()
+        return f"no result within {timeout_s:.0f} s (stalled)"
+    except cf.process.BrokenProcessPool:
+        return "the process died (crash in the compiled kernel)"
+    finally:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
 def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, nodes: int, seeds: int,
-              ompl: bool) -> None:
-    print(f"\n== Table 4.6 on the real map: RRT* (OMPL), dynamic RRT*, riskRRT^X; {nodes} nodes, "
+              ompl: bool, dynamic_timeout_s: float) -> None:
+    print(f"\n== Table 4.6 on the real map: RRT* (OMPL), dynamic RRT*, riskRRT^X; {nodes} tree nodes, "
           f"range 30 m, cost = integral of R dt [expected casualties] ==")
     risk = to_rrt_frame(base)
     rows, cols = risk.shape
@@ -99,73 +148,70 @@ def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, n
     ok = np.isfinite(risk)  # start and goal flyable on every map of the comparison
     for m in scenarios.values():
         ok &= np.isfinite(to_rrt_frame(m))
-    start = free_point(ok, cell, (0.15 * cols * cell, 0.15 * rows * cell))
-    goal = free_point(ok, cell, (0.85 * cols * cell, 0.85 * rows * cell))
-    print(f"  start {start.round(1).tolist()} m, goal {goal.round(1).tolist()} m (ENU from the SW corner)")
+    start = free_point(ok, cell, (0.3 * cols * cell, 0.3 * rows * cell))
+    goal = free_point(ok, cell, (0.7 * cols * cell, 0.7 * rows * cell))
+    print(f"  start {start.round(1).tolist()} m, goal {goal.round(1).tolist()} m (ENU from the SW corner), "
+          f"{np.hypot(*(goal - start)):.0f} m apart")
     print(f"{'scn':>3} {'algorithm':<14} {'phase':<8} {'nodes':>7} {'time [s]':>10} {'cost':>12}")
     warm = RiskRRTX(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(0))
     warm.offline(200)
     warm.plan_from(start)
     warm.online(start, risk)
-    DynamicRRTStar(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(0)).offline(200)
     summary = []
     for scn, new_c in scenarios.items():
         new = to_rrt_frame(new_c)
         for seed in range(seeds):
             t0 = time.perf_counter()
             x = RiskRRTX(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(seed))
-            x.offline(nodes)
+            samples = grow_to(x, nodes)
             px = x.plan_from(start)
             t_off = time.perf_counter() - t0
+            if scn == 2:  # the new no-fly zone lies across the best path on the changed map (riskA*)
+                to_cell = lambda p: (rows - 1 - int(p[1] // cell), int(p[0] // cell))  # noqa: E731
+                best = riskastar(PlanningProblem(new_c, cell, to_cell(start), to_cell(goal), elos_per_h=ELOS))
+                mr, mc = (int(v) for v in best.grid_path[len(best.grid_path) // 2])
+                i, j = rows - 1 - mr, mc
+                new = new.copy()
+                new[max(i - 8, 0):i + 8, max(j - 8, 0):j + 8] = np.inf
             if ompl:
                 for phase, m in (("old map", risk), ("new map", new)):
-                    r = ompl_rrtstar_subprocess(m, geo, start, goal, n_iterations=nodes, timeout_s=600.0,
+                    r = ompl_rrtstar_subprocess(m, geo, start, goal, n_iterations=samples, timeout_s=600.0,
                                                 seed=seed + 1)
                     if r is not None:
                         rrt_bench.row(scn, "RRT* (OMPL)", phase, r.n_vertices, r.solve_time_s,
-                                      r.cost_risk_m / (rrt_bench.SPEED * 3600))
-            t0 = time.perf_counter()
-            d = DynamicRRTStar(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(seed),
-                               DynamicRRTStarParams(regrow_samples=nodes * 2 // 5))
-            d.offline(nodes)
-            pd = d.plan_from(start)
-            t_doff = time.perf_counter() - t0
-            rrt_bench.row(scn, "dynamic RRT*", "offline", d.n_nodes, t_doff, pd.cost_casualties)
-            t0 = time.perf_counter()
-            qd = d.online(start, new)
-            t_don = time.perf_counter() - t0
-            rrt_bench.row(scn, "dynamic RRT*", "online", d.n_nodes, t_don, qd.cost_casualties)
+                                      r.cost_risk_m / (rrt_bench.SPEED * 3600) if r.exact else float("inf"))
+            dyn = run_dynamic(dynamic_timeout_s, risk, new, cell, start, goal, samples, seed)
+            if isinstance(dyn, str):
+                print(f"{scn:>3} {'dynamic RRT*':<14} {dyn}")
+            else:
+                rrt_bench.row(scn, "dynamic RRT*", "offline", dyn[1], dyn[0], dyn[2])
+                rrt_bench.row(scn, "dynamic RRT*", "online", dyn[4], dyn[3], dyn[5])
             rrt_bench.row(scn, "riskRRT^X", "offline", x.n_nodes, t_off, px.cost_casualties)
             t0 = time.perf_counter()
             qx = x.online(start, new)
             t_on = time.perf_counter() - t0
             rrt_bench.row(scn, "riskRRT^X", "online", x.n_nodes, t_on, qx.cost_casualties)
             fresh = RiskRRTX(new, geo, goal, rrt_bench.SPEED, np.random.default_rng(seed + 100))
-            fresh.offline(nodes)
+            grow_to(fresh, nodes)
             pf = fresh.plan_from(start)
             rrt_bench.row(scn, "riskRRT^X", "fresh", fresh.n_nodes, float("nan"), pf.cost_casualties)
-            summary.append((t_off, t_on, qx.cost_casualties, pf.cost_casualties, t_don))
+            summary.append((t_off, t_on, qx.cost_casualties, pf.cost_casualties, samples))
     if summary:
         A = np.array(summary)
         rel = A[:, 2] / A[:, 3] - 1
-        print(f"  riskRRT^X: offline {A[:, 0].mean():.3f} s, online {1e3 * A[:, 1].mean():.1f} ms "
-              f"(online/offline {A[:, 1].mean() / A[:, 0].mean():.3f}; target < 100 ms at 10k nodes); "
-              f"online cost vs a fresh tree on the new map {100 * rel.mean():+.2f}% mean "
-              f"[{100 * rel.min():+.2f}%, {100 * rel.max():+.2f}%]; "
-              f"dynamic RRT* online {A[:, 4].mean():.3f} s")
+        print(f"  riskRRT^X ({A[:, 4].mean():.0f} samples for {nodes} nodes): "
+              f"offline {A[:, 0].mean():.3f} s, "
+              f"online {1e3 * A[:, 1].mean():.1f} ms (online/offline {A[:, 1].mean() / A[:, 0].mean():.3f}; "
+              f"target < 100 ms); online cost vs a fresh tree on the new map {100 * rel.mean():+.2f}% mean "
+              f"[{100 * rel.min():+.2f}%, {100 * rel.max():+.2f}%]")
 
 
 def scenarios_for(base: np.ndarray, city: str, cell: float, hour_new: float) -> dict[int, np.ndarray]:
-    """Real changes: (1) the population at ``hour_new``; (2) plus a no-fly box on the straight line
-    between the map's quarter points; (3) at ``hour_new`` with the no-fly zones lifted."""
+    """Real changes: (1) the population at ``hour_new``; (2) the same, plus a 80 m no-fly box that
+    :func:`bench_rrt` puts across the offline path; (3) at ``hour_new`` with the no-fly zones lifted."""
     changed, _, _ = real_map(city, cell, hour=hour_new)
-    s2 = changed.copy()
-    r, c = base.shape
-    rr, cc = np.ogrid[:r, :c]
-    box = (np.abs(rr - r // 2) <= max(3, r // 14)) & (np.abs(cc - c // 2) <= max(3, c // 14))
-    s2[box] = -1.0
     lifted, _, _ = real_map(city, cell, hour=hour_new, no_zones=True)
-    return {1: changed, 2: s2, 3: lifted}
+    return {1: changed, 2: changed, 3: lifted}
 
 
 def main() -> None:
@@ -174,6 +220,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2019)
     ap.add_argument("--nodes", type=int, default=None, help="RRT nodes (default 10000, 4000 with --quick)")
     ap.add_argument("--no-ompl", action="store_true")
+    ap.add_argument("--dynamic-timeout", type=float, default=120.0, help="s allowed to dynamic RRT* per run")
     ap.add_argument("--only", choices=("k", "algos", "borderland", "rrt"), default=None)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -196,7 +243,7 @@ def main() -> None:
         scen = scenarios_for(hel[0], "helsinki", hel[1], 18.0)
         for k, v in scen.items():
             describe(v, f"scenario {k}")
-        bench_rrt(hel[0], scen, hel[1], nodes, 1, not args.no_ompl)
+        bench_rrt(hel[0], scen, hel[1], nodes, 1, not args.no_ompl, args.dynamic_timeout)
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
 
 
