@@ -446,7 +446,7 @@ def _add_link_args(p: argparse.ArgumentParser) -> None:
 
 
 # Modules adding subcommands: each has ``register(subparsers)`` and sets ``func`` on its parsers.
-CLI_EXTENSIONS: list[str] = ["cloudnav.riskmap_cli"]
+CLI_EXTENSIONS: list[str] = ["cloudnav.plan_cli", "cloudnav.riskmap_cli"]
 CLI_EXTENSIONS.append("cloudnav.navigator_cli")
 
 
