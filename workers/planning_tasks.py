@@ -107,9 +107,9 @@ def repair(repair_id: str) -> str | None:
             raise
         rep = public["repaired"]
         ok = bool(rep.get("ok"))
-        if ok and public.get("state_revision"):
-            if not plans.advance_state(row.plan_id, row.base_revision, repair_id):
-                log.info("repair %s: plan %s moved on meanwhile; its state is kept as a branch",
+        moved = ok and bool(public.get("state_revision"))
+        if moved and not plans.advance_state(row.plan_id, row.base_revision, repair_id):
+            log.info("repair %s: plan %s moved on meanwhile; its state is kept as a branch",
                          repair_id, row.plan_id)
         plans.update_repair(
             repair_id, status="succeeded" if ok else "failed", progress=1.0, result_key=key,

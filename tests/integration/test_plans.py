@@ -215,3 +215,16 @@ def test_plans_view_draws_the_paths_and_the_profile(system, maps, planned, tmp_p
             browser.close()
     # nothing was loaded from outside this server (no CDN); blob: URLs are images fetched from it
     assert all(u.startswith((system.base_url, f"blob:{system.base_url}")) for u in requests), requests
+
+
+def test_planners_listing_matches_the_registry(system):
+    from app.navigation import default_registry
+
+    reg = default_registry()
+    got = {p["name"]: p for p in system.http.get("/api/v1/plans/planners").json()}
+    assert set(got) == set(reg.names())
+    k = next(s for s in got["riskastar"]["params"] if s["name"] == "k")
+    spec = next(s for s in reg.info("riskastar").params if s.name == "k")
+    assert (k["default"], k["min"], k["max"]) == (spec.default, spec.low, spec.high)
+    assert got["riskastar"]["repair"] == "borderland" and got["riskrrtx"]["repair"] == "online"
+    assert got["rrtstar_ompl"]["repair"] is None
