@@ -228,3 +228,13 @@ def test_planners_listing_matches_the_registry(system):
     assert (k["default"], k["min"], k["max"]) == (spec.default, spec.low, spec.high)
     assert got["riskastar"]["repair"] == "borderland" and got["riskrrtx"]["repair"] == "online"
     assert got["rrtstar_ompl"]["repair"] is None
+
+
+def test_a_plan_without_repair_state_is_refused_with_409(system, maps):
+    r = system.http.post("/api/v1/plans", json=body(planner="rrtstar_ompl", params={"n_iterations": 3000}))
+    assert r.status_code == 202, r.text
+    plan = wait_done(system, r.headers["location"])
+    assert plan["result"] is not None and plan["result"]["repairable"] is False
+    r = system.http.post(f"/api/v1/plans/{plan['id']}/repair",
+                         json={"map_version": "plantest-v2", "position": ll(30, 5)})
+    assert r.status_code == 409 and "rrtstar_ompl" in r.json()["detail"]
