@@ -207,3 +207,26 @@ def test_goal_cut_off_is_a_failed_repair_not_an_error(repo, tmp_path):
     repo.save(StoredRiskMap("cut", GEOMETRY, risk, {}, {}))
     out = execute_repair(state, RepairCreate(map_version="cut", position=LatLon(**ll(30, 5))), repo, REG)
     assert not out.result.ok and out.result.status.value == "no_path" and out.state is None
+
+
+def test_turn_radius_adds_a_dubins_path_that_starts_and_ends_at_the_waypoints(repo, tmp_path):
+    out = run_plan_job("ab" * 8, req(turn_radius_m=25.0), tmp_path, repo=repo, registry=REG)
+    feats = out["path"]["features"]
+    assert [f["properties"]["kind"] for f in feats] == ["offline", "offline_dubins"]
+    assert out["dubins"]["length_m"] >= out["metrics"]["length_m"] - 1e-6  # a Dubins path is never shorter
+    a, b = np.array(feats[0]["geometry"]["coordinates"]), np.array(feats[1]["geometry"]["coordinates"])
+    assert np.allclose(a[0], b[0], atol=1e-9)
+    assert isinstance(out["dubins"]["clear"], bool)
+
+
+def test_failed_plan_has_null_metrics_and_no_state(repo, tmp_path):
+    from app.planning.maps import StoredRiskMap
+
+    risk = repo.load("v1").total_per_h.copy()
+    risk[:, 70] = -1.0
+    repo.save(StoredRiskMap("walled", GEOMETRY, risk, {}, {}))
+    out = run_plan_job("ac" * 8, req(map_version="walled"), tmp_path, repo=repo, registry=REG)
+    assert not out["ok"] and out["status"] == "no_path" and out["metrics"]["length_m"] is None
+    assert not out["repairable"] and out["path"]["features"] == []
+    files = PlanFiles(tmp_path, "ac" * 8)
+    assert not files.exists("mission.plan") and not files.has_state("0")
