@@ -238,3 +238,32 @@ def test_a_plan_without_repair_state_is_refused_with_409(system, maps):
     r = system.http.post(f"/api/v1/plans/{plan['id']}/repair",
                          json={"map_version": "plantest-v2", "position": ll(30, 5)})
     assert r.status_code == 409 and "rrtstar_ompl" in r.json()["detail"]
+
+
+def test_worker_killed_mid_plan_is_redelivered_and_finishes(system, maps):
+    """SIGKILL the worker while it plans; a new worker gets the unacked job back (late acks, visibility
+    timeout 3 s here) and, the job being idempotent and seeded, finishes it."""
+    import signal
+
+    from cloudnav.cli import worker_argv
+    from tests.integration.conftest import Proc
+
+    env = {**system.env, "CLOUDNAV_VISIBILITY_TIMEOUT_S": "3"}
+    system.procs["worker"].stop()
+    mine = Proc("worker-plan-a", worker_argv(1), env, system.logs)
+    try:
+        long_plan = body(planner="riskrrtx", params={"n_samples": 30000}, seed=9)
+        r = system.http.post("/api/v1/plans", json=long_plan)
+        assert r.status_code == 202, r.text
+        url = r.headers["location"]
+        wait_until(lambda: system.http.get(url).json()["status"] == "running", 60, 0.02, "the plan running")
+        os.killpg(mine.popen.pid, signal.SIGKILL)
+        mine.popen.wait(timeout=10)
+        assert system.http.get(url).json()["status"] == "running"  # left behind by the dead worker
+        mine = Proc("worker-plan-b", worker_argv(1), env, system.logs)
+        done = wait_done(system, url, timeout_s=90)
+        assert done["status"] == "succeeded", done["error"]
+        assert done["result"]["seed"] == 9 and done["result"]["repairable"]
+    finally:
+        mine.stop()
+        system.start_worker()
