@@ -35,7 +35,7 @@ class Settings(BaseSettings):
     ping_period_s: float = Field(default=0.2, gt=0)
     # fleet stream and persistence
     ws_min_interval_s: float = Field(
-        default=0.1, ge=0, description="per-vehicle throttle of the fleet stream"
+        default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
     )
     persist_interval_s: float = Field(default=2.0, gt=0)
     health_timeout_s: float = Field(default=2.0, gt=0)

@@ -9,8 +9,9 @@ machine). It prints p50/p99 latency and delivered messages/s for both paths, and
 
     python bench/fleet_load.py                 # N = 10, 50, 100; 10 s each
     python bench/fleet_load.py --n 100 --seconds 20
-Target: 100 agents at 10 Hz with p99 under 100 ms on a 2-core machine (per-vehicle stream throttle off,
-as the throttle itself delays an update by up to its interval; one row also runs with the default 0.1 s).
+Target: 100 agents at 10 Hz with p99 under 100 ms on a 2-core machine. The rows with the per-vehicle stream
+throttle off show the pipeline itself; the last row runs with the default throttle (0.05 s), which by design
+may hold an update back by up to its interval.
 """
 
 from __future__ import annotations
@@ -35,15 +36,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from agents.common import AgentLink, AgentLinkConfig, zenoh_client_config  # noqa: E402
+from app.settings import Settings  # noqa: E402
 from cloudnav.services import free_port  # noqa: E402
-from protocol import CommandAck, CommandResult, LinkReport, LinkState, RobotTelemetry, telemetry_pattern  # noqa: E402
+from protocol import (  # noqa: E402
+    CommandAck,
+    CommandRequest,
+    CommandResult,
+    LinkReport,
+    LinkState,
+    RobotTelemetry,
+    telemetry_pattern,
+)
 
 TOKEN = "cn_bench-fleet-load-token-0000000000000000"
 
 
 # ------------------------------------------------------------------- publisher process
 def publisher(endpoint: str, ids: list[str], rate_hz: float, seconds: float) -> None:
-    def on_command(req):  # noqa: ANN001
+    def on_command(req: CommandRequest) -> CommandAck:
         return CommandAck(command_id=req.command_id, result=CommandResult.ACCEPTED, t_unix_s=time.time())
 
     links = [AgentLink(AgentLinkConfig("robot", i, endpoint=endpoint), on_command=on_command) for i in ids]
@@ -62,8 +72,18 @@ def publisher(endpoint: str, ids: list[str], rate_hz: float, seconds: float) -> 
                 time.sleep(delay)
             link.publish_telemetry(
                 RobotTelemetry(
-                    robot_id=aid, t_unix_s=time.time(), x_m=float(k), y_m=float(j), theta_rad=0.0, v_mps=0.1,
-                    w_radps=0.0, cmd_v_mps=0.1, cmd_w_radps=0.0, mode="bench", battery_pct=90.0, link=report,
+                    robot_id=aid,
+                    t_unix_s=time.time(),
+                    x_m=float(k),
+                    y_m=float(j),
+                    theta_rad=0.0,
+                    v_mps=0.1,
+                    w_radps=0.0,
+                    cmd_v_mps=0.1,
+                    cmd_w_radps=0.0,
+                    mode="bench",
+                    battery_pct=90.0,
+                    link=report,
                 )
             )
         k += 1
@@ -86,8 +106,13 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
         "CLOUDNAV_WS_MIN_INTERVAL_S": str(throttle_s),
         "CLOUDNAV_PERSIST_INTERVAL_S": "2.0",
     }
-    api = subprocess.Popen([sys.executable, "-m", "cloudnav", "api"], env=env, stdout=subprocess.DEVNULL,
-                           stderr=open(tmp / "api.log", "wb"), start_new_session=True)  # noqa: SIM115
+    api = subprocess.Popen(
+        [sys.executable, "-m", "cloudnav", "api"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=open(tmp / "api.log", "wb"),  # noqa: SIM115 - owned by the child
+        start_new_session=True,
+    )
     pubs: list[subprocess.Popen[bytes]] = []
     try:
         deadline = time.monotonic() + 30
@@ -104,9 +129,21 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
         chunks = [ids[p::procs] for p in range(procs)]
         for chunk in chunks:
             if chunk:
-                pubs.append(subprocess.Popen(
-                    [sys.executable, __file__, "--publisher", endpoint, "--ids", ",".join(chunk),
-                     "--seconds", str(seconds + 20)], start_new_session=True))
+                pubs.append(
+                    subprocess.Popen(
+                        [
+                            sys.executable,
+                            __file__,
+                            "--publisher",
+                            endpoint,
+                            "--ids",
+                            ",".join(chunk),
+                            "--seconds",
+                            str(seconds + 20),
+                        ],
+                        start_new_session=True,
+                    )
+                )
         # baseline: a plain Zenoh subscriber through the same router
         z_lat: list[float] = []
         z_lock = threading.Lock()
@@ -122,7 +159,9 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
         sub = zs.declare_subscriber(telemetry_pattern("robot"), on_sample)
         ws_lat: list[float] = []
         last_t: dict[str, float] = {}
-        with connect(f"ws://127.0.0.1:{api_port}/api/v1/fleet?token={TOKEN}", open_timeout=10, max_size=None) as ws:
+        with connect(
+            f"ws://127.0.0.1:{api_port}/api/v1/fleet?token={TOKEN}", open_timeout=10, max_size=None
+        ) as ws:
             seen: set[str] = set()
             deadline = time.monotonic() + 30
             while len(seen) < n:
@@ -132,7 +171,11 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
                         seen.add(a["id"])
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"only {len(seen)} of {n} agents reached the stream")
-            time.sleep(1.0)  # warm-up
+            warm_end = (
+                time.monotonic() + 1.0
+            )  # warm-up: keep reading (a client that sleeps lets messages queue)
+            while time.monotonic() < warm_end:
+                ws.recv(timeout=5)
             measuring.set()
             t_start = time.monotonic()
             while time.monotonic() - t_start < seconds:
@@ -190,18 +233,26 @@ def main() -> int:
         publisher(args.publisher, args.ids.split(","), 10.0, args.seconds)
         return 0
     rows = []
-    plan = [(int(n), 0.0) for n in args.n.split(",")] + [(max(int(n) for n in args.n.split(",")), 0.1)]
+    default_throttle = Settings().ws_min_interval_s
+    plan = [(int(n), 0.0) for n in args.n.split(",")] + [
+        (max(int(n) for n in args.n.split(",")), default_throttle)
+    ]
     for n, throttle in plan:
-        print(f"running N={n} (stream throttle {throttle} s) for {args.seconds:.0f} s ...", flush=True)
+        print(f"running N={n} (stream throttle {throttle:g} s) for {args.seconds:.0f} s ...", flush=True)
         rows.append(run(n, args.seconds, args.procs, throttle, args.redis))
     print()
-    print("| agents | throttle s | offered msg/s | WS msg/s | WS p50 ms | WS p99 ms | Zenoh-only p50 ms | Zenoh-only p99 ms |"
-          " p99 ratio WS/Zenoh | target p99 < 100 ms |")
+    print(
+        "| agents | throttle s | offered msg/s | WS msg/s | WS p50 ms | WS p99 ms | Zenoh-only p50 ms |"
+        " Zenoh-only p99 ms | p99 ratio WS/Zenoh | target p99 < 100 ms |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ok = "met" if r["ws_p99"] < 100 else "NOT met"
-        print(f"| {r['n']} | {r['throttle_s']:.1f} | {r['offered']:.0f} | {r['ws_rate']:.0f} | {r['ws_p50']:.1f} | "
-              f"{r['ws_p99']:.1f} | {r['z_p50']:.1f} | {r['z_p99']:.1f} | {r['ws_p99'] / max(r['z_p99'], 1e-6):.1f}x | {ok} |")
+        print(
+            f"| {r['n']} | {r['throttle_s']:.2f} | {r['offered']:.0f} | {r['ws_rate']:.0f} | "
+            f"{r['ws_p50']:.1f} | {r['ws_p99']:.1f} | {r['z_p50']:.1f} | {r['z_p99']:.1f} | "
+            f"{r['ws_p99'] / max(r['z_p99'], 1e-6):.1f}x | {ok} |"
+        )
     return 0
 
 

@@ -60,9 +60,9 @@ def test_ws_snapshot_then_throttled_deltas(system):
     for agent_id in ("uav-1", "uav-2", "robot-1"):
         times = deltas.get(agent_id, [])
         assert len(times) >= 10, f"{agent_id}: only {len(times)} deltas in 3 s"
-        # throttled per vehicle: ws_min_interval_s = 0.1 s (allow scheduling jitter)
+        # throttled per vehicle: ws_min_interval_s = 0.05 s (allow scheduling jitter)
         gaps = [b - a for a, b in itertools.pairwise(times)]
-        assert min(gaps) > 0.07, f"{agent_id}: deltas {min(gaps):.3f} s apart"
+        assert min(gaps) > 0.035, f"{agent_id}: deltas {min(gaps):.3f} s apart"
     assert len(set(poses)) > 5, "robot pose did not change in the stream"
 
 
