@@ -6,13 +6,14 @@ import asyncio
 import time
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Query, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, HTTPException, Query, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
 from app.api.auth import READ_ROLES, authenticate
 from app.api.deps import Commander, FleetDep, Reader
 from app.api.schemas import CommandOut, LinkOut, RobotCommandIn, UavCommandIn
+from app.api.streaming import run_until_disconnect
 from app.fleet.service import FleetService
 from app.fleet.state import AgentView
 from protocol import CommandResult
@@ -202,20 +203,8 @@ async def fleet_stream(websocket: WebSocket, token: str = Query(default="")) -> 
             if next_due is not None:
                 loop.call_later(next_due, wake.set)
 
-    async def receiver() -> None:
-        while True:
-            msg = await websocket.receive()
-            if msg["type"] == "websocket.disconnect":
-                return
-
-    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
     try:
-        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-    except WebSocketDisconnect:
-        pass
+        await run_until_disconnect(websocket, sender)
     finally:
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
         fleet.state.remove_listener(on_change)
         fleet.remove_event_listener(on_event)

@@ -14,13 +14,14 @@ import time
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Body, HTTPException, Query, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, Body, HTTPException, Query, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, Response
 
 import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before create_schema)
 from app.api.auth import READ_ROLES, authenticate
 from app.api.deps import CeleryDep, Commander, Reader, SettingsDep, StoreDep
+from app.api.streaming import run_until_disconnect
 from app.riskjobs.exceptions import InvalidJobRequest
 from app.riskjobs.jobs import JobRecord, JobState, advance
 from app.riskjobs.repository import RiskMapRepository
@@ -296,18 +297,4 @@ async def riskmap_stream(websocket: WebSocket, job_id: str, token: str = Query(d
                 last_ping = time.monotonic()
         await websocket.close(code=1000)
 
-    async def receiver() -> None:
-        while True:
-            msg = await websocket.receive()
-            if msg["type"] == "websocket.disconnect":
-                return
-
-    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
-    try:
-        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-    except WebSocketDisconnect:
-        pass
-    finally:
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
+    await run_until_disconnect(websocket, sender)
