@@ -37,9 +37,9 @@ _WIRE_LOCK = threading.Lock()
 class GoalIn(BaseModel):
     """A pose goal in the robot's map frame (x right/east, y up/north, metres; theta CCW from +x)."""
 
-    x_m: float = Field(allow_inf_nan=False, description="goal x, map frame [m]")
-    y_m: float = Field(allow_inf_nan=False, description="goal y, map frame [m]")
-    theta_rad: float = Field(default=0.0, allow_inf_nan=False, description="goal heading [rad]")
+    x_m: float = Field(description="goal x, map frame [m]")
+    y_m: float = Field(description="goal y, map frame [m]")
+    theta_rad: float = Field(default=0.0, description="goal heading [rad]")
     planner: Literal["dynamic", "courier", "from_scratch"] = Field(
         default="dynamic",
         description="dynamic (Ch. 7, Alg. 9), courier (RRT* on (9.1), then kept by the dynamic loop), "
@@ -118,6 +118,9 @@ def _robot_or_404(fleet: FleetService, robot_id: str) -> Any:
 @router.post("/robots/{robot_id}/goal", status_code=status.HTTP_202_ACCEPTED, response_model=GoalAccepted,
              summary="Send a robot to a pose: the navigator plans and streams the path, and keeps it valid")
 def post_goal(robot_id: str, body: GoalIn, request: Request, fleet: FleetDep, _: Commander) -> Any:
+    for name in ("x_m", "y_m", "theta_rad"):  # checked here: FastAPI's own 422 cannot serialise a NaN input
+        if not math.isfinite(getattr(body, name)):
+            return _unprocessable(name, f"must be a finite number, got {getattr(body, name)}")
     v = _robot_or_404(fleet, robot_id)
     if not v.present:
         raise HTTPException(status.HTTP_409_CONFLICT,
