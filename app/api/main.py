@@ -21,6 +21,8 @@ from workers.celery_app import create_celery
 
 log = logging.getLogger(__name__)
 
+BOOTSTRAP_NAME = "bootstrap operator"
+
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
 
 # Route modules, each exposing ``router``; a capability adds its module here.
@@ -39,7 +41,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         store = Store(settings.resolved_database_url())
         store.create_schema()
         if settings.bootstrap_token and authenticate(store, settings.bootstrap_token) is None:
-            issue_token(store, "bootstrap operator", Role.OPERATOR, token=settings.bootstrap_token)
+            # the token printed by this `cloudnav up` replaces the one of the previous run
+            for old in store.list_tokens():
+                if old.name == BOOTSTRAP_NAME and not old.revoked:
+                    store.revoke_token(old.token_id)
+            issue_token(store, BOOTSTRAP_NAME, Role.OPERATOR, token=settings.bootstrap_token)
         fleet_service = FleetService(settings, store)
         fleet_service.start()
         app.state.settings = settings
@@ -47,6 +53,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.fleet = fleet_service
         app.state.celery = create_celery(settings)
         app.state.metrics = Metrics(fleet_service)
+        for module in ROUTE_MODULES:  # a capability may subscribe to the bus at start
+            hook = getattr(importlib.import_module(module), "on_startup", None)
+            if hook is not None:
+                hook(app)
         log.info("CloudNav API ready (store %s)", store.engine.dialect.name)
         try:
             yield

@@ -127,6 +127,10 @@ class FleetService:
         with self._events_lock:
             return list(self._recent_events)[-limit:][::-1]
 
+    def record_event(self, event: Event) -> None:
+        """Log an event (from an agent, the cloud or a service): kept, persisted, pushed to the streams."""
+        self._record_event(event)
+
     def _record_event(self, event: Event) -> None:
         public = _event_public(event)
         row = EventRow(

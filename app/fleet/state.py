@@ -173,13 +173,12 @@ class FleetState:
             e = self._entries.get((kind, agent_id))
             if e is None:
                 return
-            e.monitor.pong_received(seq, sent_mono_s, self._clock())
-            if agent_link is not None:
-                e.agent_link = agent_link
             if not e.present:  # talking, so present (a liveliness sample may still be on its way)
                 e.present = True
                 e.monitor.set_peer_present(True)
-                e.monitor.pong_received(seq, sent_mono_s, self._clock())
+            e.monitor.pong_received(seq, sent_mono_s, self._clock())
+            if agent_link is not None:
+                e.agent_link = agent_link
 
     def next_pings(self) -> list[tuple[str, str, int, float]]:
         """Allocate the next ping for every present agent: ``(kind, id, seq, sent_mono_s)``."""

@@ -154,3 +154,18 @@ def test_registry_and_last_state_survive_an_api_restart(tmp_path, store_url):
         assert robot["present"] is False
         r = c.post("/api/v1/robots/rb-7/commands", json={"name": "stop"}, headers=auth())
         assert r.status_code == 409 and "disconnected" in r.json()["detail"]
+
+
+def test_a_new_bootstrap_token_replaces_the_previous_one(tmp_path, store_url):
+    port = free_port()
+    first = make_settings(tmp_path, store_url, port)
+    with TestClient(create_app(first)) as c:
+        assert c.get("/api/v1/vehicles", headers=auth()).status_code == 200
+        r = c.post("/api/v1/tokens", json={"name": "kiosk", "role": "viewer"}, headers=auth())
+        made = r.json()["token"]
+    new_token = "cn_second-run-operator-token-000000"
+    second = first.model_copy(update={"bootstrap_token": new_token})
+    with TestClient(create_app(second)) as c:
+        assert c.get("/api/v1/vehicles", headers=auth()).status_code == 401  # the previous run's token
+        assert c.get("/api/v1/vehicles", headers=auth(new_token)).status_code == 200
+        assert c.get("/api/v1/vehicles", headers=auth(made)).status_code == 200  # other tokens are kept

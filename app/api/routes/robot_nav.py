@@ -15,13 +15,14 @@ import threading
 import time
 from typing import Any, Literal
 
-from fastapi import APIRouter, HTTPException, Query, Request, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, HTTPException, Query, Request, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from app.api.auth import READ_ROLES, authenticate
 from app.api.deps import Commander, FleetDep, Reader
+from app.api.streaming import run_until_disconnect
 from app.fleet.service import FleetService
 from app.robotnav.maps import MapError, RobotMap, load_map, map_png
 from app.robotnav.service import NAV_EVENT_KEY
@@ -81,8 +82,7 @@ def nav_view(app: Any) -> RobotNavView:
         if view is not None:
             return view  # type: ignore[no-any-return]
         fleet: FleetService = app.state.fleet
-        record = getattr(fleet, "record_event", None) or getattr(fleet, "_record_event", None)
-        view = RobotNavView(on_event=record)
+        view = RobotNavView(on_event=fleet.record_event)
         bus = fleet.bus
         if bus is not None and bus.is_open:
             bus.subscribe(robot_pattern("scan"), RobotScan, view.on_scan)
@@ -92,6 +92,11 @@ def nav_view(app: Any) -> RobotNavView:
             bus.subscribe(NAV_EVENT_KEY, Event, view.on_nav_event)
         app.state.robot_nav = view
         return view
+
+
+def on_startup(app: Any) -> None:
+    """Subscribe to the robot topics when the API starts (not at the first request)."""
+    nav_view(app)
 
 
 def _robot_map(app: Any, fleet: FleetService, view: RobotNavView, robot_id: str) -> RobotMap | None:
@@ -231,21 +236,9 @@ async def nav_stream(websocket: WebSocket, robot_id: str, token: str = Query(def
             if next_due is not None:
                 loop.call_later(next_due, wake.set)
 
-    async def receiver() -> None:
-        while True:
-            msg = await websocket.receive()
-            if msg["type"] == "websocket.disconnect":
-                return
-
-    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
     try:
-        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-    except WebSocketDisconnect:
-        pass
+        await run_until_disconnect(websocket, sender)
     finally:
-        for task in tasks:
-            task.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
         view.remove_listener(on_change)
 
 
