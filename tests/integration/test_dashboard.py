@@ -14,8 +14,16 @@ from tests.integration.conftest import TOKEN
 pytestmark = [pytest.mark.integration, pytest.mark.browser]
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 @pytest.fixture
@@ -46,7 +54,9 @@ def test_fleet_table_lists_vehicles_and_a_marker_moves(system, page, tmp_path):
     page.wait_for_selector('[data-testid="stream-state"]:has-text("live")')
     row = page.locator('tr[data-agent="uav/uav-1"]')
     assert "uav-1" in row.inner_text() and "%" in row.locator("td.battery").inner_text()
-    page.wait_for_function("() => JSON.parse(document.getElementById('map').dataset.markers || '[]').length >= 3")
+    page.wait_for_function(
+        "() => JSON.parse(document.getElementById('map').dataset.markers || '[]').length > 2"
+    )
     first_png = page.locator("#map").screenshot(path=str(tmp_path / "map-1.png"))
     first = markers(page)
     time.sleep(1.5)
