@@ -309,7 +309,6 @@ def cmd_up(args: argparse.Namespace) -> int:
     try:
         sup.start(ProcessSpec("api", [*me, "api"], env))
         sup.start(ProcessSpec("worker", worker_argv(args.concurrency), env))
-        sup.start(ProcessSpec("navigator", [*me, "navigator"], env))
         base_url = f"http://{args.host}:{args.port}"
         deadline = time.monotonic() + 60
         print("starting the API", end="", flush=True)
@@ -333,6 +332,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             )
             return 1
         print(" ready", flush=True)
+        sup.start(ProcessSpec("navigator", [*me, "navigator"], env))  # a client of the API's Zenoh router
         from cloudnav.demo_maps import submit_demo_maps_in_background
 
         submit_demo_maps_in_background(base_url, token)
