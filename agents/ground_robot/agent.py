@@ -210,8 +210,10 @@ class RobotAgent:
                         self._source = VelocitySource.IDLE
                 return
             new_path = self.navigator.path_id != msg.path_id
-            self.navigator.set_path(np.asarray(msg.waypoints_xy_m, dtype=float), msg.path_id,
-                                    msg.goal.theta_rad)
+            wps = np.asarray(msg.waypoints_xy_m, dtype=float)
+            # a path that does not end at the goal is the valid part of one (no complete path this loop)
+            final = math.hypot(wps[-1, 0] - msg.goal.x_m, wps[-1, 1] - msg.goal.y_m) <= 0.3
+            self.navigator.set_path(wps, msg.path_id, msg.goal.theta_rad, final=final)
             if new_path:
                 self.recovery.reset()
             self._following_path = True
@@ -378,7 +380,7 @@ class RobotAgent:
         step = nav.step(pose, (reading.v_mps, reading.w_radps), ppl_xy, ppl_v)
         self._nav_step = step
         before = self.recovery.active
-        act = self.recovery.update(step.state is NavState.BLOCKED, now, pose[2])
+        act = self.recovery.update(step.state is NavState.BLOCKED, now, pose)
         if act is RecoveryAction.CLEAR_OUTSIDE:
             nav.clear_obstacles(pose[:2], self.recovery.params.keep_radius_m)
         elif act is RecoveryAction.CLEAR_ALL:

@@ -154,15 +154,21 @@ class PathNavigator:
         self._warm: Any = None
         self._vfh_state: VFHState | None = None
         self.reached = False
+        self.final = True
 
     # ------------------------------------------------------------------ path
     def set_path(self, path_xy_m: Any, path_id: str | None = None,
-                 goal_theta_rad: float | None = None) -> None:
-        """Follow this path from now on (a new path id resets the goal-reached flag)."""
+                 goal_theta_rad: float | None = None, final: bool = True) -> None:
+        """Follow this path from now on.
+
+        ``final`` False: the path is only the valid part of a path towards the goal (the planner found
+        none this loop); its end is not the goal, the robot stops there and waits for a new path.
+        """
         path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
         if path_id != self.path_id or len(path) == 0:
-            self.reached = False
             self._warm = None
+        self.reached = False
+        self.final = final
         self.path_xy_m = path
         self.path_id = path_id
         self.goal_theta_rad = goal_theta_rad
@@ -225,6 +231,8 @@ class PathNavigator:
             return NavStep((0.0, 0.0), NavState.GOAL_REACHED if self.reached else NavState.IDLE, None, here)
         end = self.path_xy_m[-1]
         if math.hypot(end[0] - pose[0], end[1] - pose[1]) <= prm.goal_tolerance_m:
+            if not self.final:  # the end of a partial path: wait there for a new one
+                return NavStep((0.0, 0.0), NavState.FOLLOWING, None, here)
             self.reached = True
             return NavStep((0.0, 0.0), NavState.GOAL_REACHED, None, here)
         gx, gy, gth = local_goal_on_path(self.path_xy_m, pose[:2], prm.lookahead_m)

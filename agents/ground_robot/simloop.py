@@ -152,11 +152,12 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
                 out = planner.step(scan_pts, ppl_xy, pose, obs.time_s)
                 path = np.asarray(out.path_or_partial_xy_m, dtype=float).reshape(-1, 2)
                 if len(path) >= 2:
-                    navigator.set_path(path, "episode")
+                    final = math.hypot(*(path[-1] - goal)) <= config.goal_tolerance_m
+                    navigator.set_path(path, "episode", final=final)
                 path_known = len(path) >= 2 or path_known
             step = navigator.step(pose, obs.velocity, ppl_xy, ppl_v)
             nav_state = step.state
-            act = recovery.update(step.state is NavState.BLOCKED, obs.time_s, pose[2])
+            act = recovery.update(step.state is NavState.BLOCKED, obs.time_s, pose)
             v, w = step.command
             if act is RecoveryAction.CLEAR_OUTSIDE:
                 navigator.clear_obstacles(pose[:2], config.recovery.keep_radius_m)

@@ -1,0 +1,193 @@
+"""Closed loop in the simulator, in-process and faster than real time: the cloud's dynamic planner
+(thesis Ch. 7) hands out paths, the on-board navigator follows them with PF-MPEPC (Ch. 8), the velocity
+manager and the recovery sequence run as on board, in the real G4S office and Collection museum maps.
+
+Judged independently of the controller: collisions by the world's exact disc-square / disc-disc tests,
+wall clearance of every true pose by a KD-tree over the map's blocked cells, arrival by the true pose.
+The sudden-person case is shown to be hard: the plain follower without the safety stop hits the person.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from agents.ground_robot.control import PFMPEPCParams
+from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, PathNavigator
+from agents.ground_robot.recovery import SEQUENCE, RecoveryParams
+from agents.ground_robot.simloop import EpisodeConfig, run_episode
+from agents.ground_robot.velocity_manager import VelocityManagerConfig
+from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams
+from sim.robot import (
+    DiffDriveBase,
+    Lidar,
+    LidarConfig,
+    OccupancyGrid,
+    PedestrianReplay,
+    Pose2D,
+    RobotWorld,
+    SocialForceCrowd,
+    grid_from_rectangles,
+    load_map,
+    parse_eth_ucy,
+)
+from sim.robot.world import disc_hits_cells
+from sim.world_driver import free_cells_xy
+
+R_ROBOT = 0.25
+# a lighter PF-MPEPC budget keeps the suite fast; the full Table 9.1 budget runs in bench/crowd.py
+FAST = PFMPEPCParams(n_candidates=120, n_particles=20)
+LIDAR = LidarConfig(n_beams=271, range_max_m=5.5)
+
+
+@pytest.fixture(scope="module")
+def maps(shared_data: Path) -> dict[str, OccupancyGrid]:
+    return {"office": load_map(shared_data / "maps/g4s_office/g4s_y2.yaml"),
+            "museum": load_map(shared_data / "maps/collection_museum/collection1-cropped.yaml")}
+
+
+def _wall_distance(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
+    blocked = grid.occupied | ~grid.free
+    rc = np.argwhere(blocked)
+    x, y = grid.cell_to_world(rc[:, 0], rc[:, 1])
+    # distance from a point to a cell square >= centre distance - half diagonal
+    return cKDTree(np.stack([x, y], 1)).query(xy)[0] - grid.resolution_m / math.sqrt(2)
+
+
+def _pair(grid: OccupancyGrid, seed: int, lo: float = 8.0, hi: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    free = free_cells_xy(grid, 0.6)
+    rng = np.random.default_rng(seed)
+    for _ in range(1000):
+        a, b = free[rng.integers(len(free), size=2)]
+        if lo <= math.hypot(*(a - b)) <= hi:
+            return a, b
+    raise AssertionError("no start/goal pair")
+
+
+def _navigator(seed: int, planner: LocalPlannerKind = LocalPlannerKind.PFMPEPC) -> PathNavigator:
+    return PathNavigator(NavigationParams(planner=planner, robot_radius_m=R_ROBOT, pfmpepc=FAST),
+                         np.random.default_rng(seed))
+
+
+def _world(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, people, seed: int) -> RobotWorld:
+    th = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    return RobotWorld(grid, DiffDriveBase(Pose2D(start[0], start[1], th)), Lidar(LIDAR),
+                      np.random.default_rng(seed), people=people, robot_radius_m=R_ROBOT)
+
+
+def _crossing_people(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, n: int,
+                     rng: np.random.Generator) -> SocialForceCrowd | None:
+    """Social-force people (they react to the robot) who cross the robot's route.
+
+    Social-force people walk straight to their goals (no path planning), so each one gets a start and a
+    goal with a free straight line between them (0.3 m clearance), both at least 1 m off the route (so
+    nobody stands on it), the line passing within 1 m of the route's middle part and not within 3 m of the
+    robot's start. None if the map has
+    fewer than ``n`` such lines for this route.
+    """
+    route = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
+                           np.random.default_rng(9)).step(np.zeros((0, 2)), None, (*start, 0.0), 0.0).path_xy_m
+    tree = cKDTree(route)
+    mid = route[len(route) // 5 : -len(route) // 5]
+    free = free_cells_xy(grid, 0.3)
+    free = free[tree.query(free)[0] > 1.0]
+    starts, goals = [], []
+    for _ in range(20000):
+        a, b = free[rng.integers(len(free), size=2)]
+        if not 2.0 < math.hypot(*(a - b)) < 9.0:
+            continue
+        line = a + np.linspace(0.0, 1.0, 40)[:, None] * (b - a)
+        if cKDTree(mid).query(line)[0].min() > 1.0 or np.hypot(*(line - start).T).min() < 3.0:
+            continue
+        if any(disc_hits_cells(grid, x, y, 0.3, unknown_is_obstacle=True) for x, y in line):
+            continue
+        starts.append(a)
+        goals.append(b)
+        if len(starts) == n:
+            break
+    if len(starts) < n:
+        return None
+    return SocialForceCrowd(np.array(starts), np.array(goals), grid=grid, rng=rng)
+
+
+@pytest.mark.parametrize(("which", "n_people"), [("office", 0), ("office", 4), ("museum", 0), ("museum", 4)])
+def test_reaches_goals_in_real_maps_without_collision(maps, which: str, n_people: int) -> None:
+    grid = maps[which]
+    people = None
+    for seed in range(10 if which == "office" else 7, 40):  # the first seeded pair with crossing lines
+        start, goal = _pair(grid, seed)
+        people = _crossing_people(grid, start, goal, n_people, np.random.default_rng(3)) if n_people else None
+        if people is not None or not n_people:
+            break
+    assert people is not None or not n_people
+    world = _world(grid, start, goal, people, seed=1)
+    planner = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
+                             np.random.default_rng(2))
+    res = run_episode(world, planner, _navigator(4), EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=90.0))
+    assert res.outcome == "success", (res.outcome, res.poses[-1], res.recoveries)
+    assert res.collisions == 0 and world.collision_count == 0
+    assert _wall_distance(grid, res.poses[:, :2]).min() > R_ROBOT  # independent of the world's own test
+    assert math.hypot(res.poses[-1, 0] - goal[0], res.poses[-1, 1] - goal[1]) <= 0.3
+    assert res.longest_stop_with_path_s < 2.0  # no freezing
+    if n_people:
+        assert np.isfinite(res.min_person_distance_m) and res.min_person_distance_m > 0.0
+        assert res.min_person_distance_m < 2.0  # the people did come near the robot (a real encounter)
+
+
+def _room() -> OccupancyGrid:
+    return grid_from_rectangles(12.0, 8.0, 0.05, [], wall_thickness_m=0.1)
+
+
+def _crossing_person(t_appear_s: float, x_m: float, y0_m: float, vy_mps: float) -> PedestrianReplay:
+    """One person who appears at ``t_appear_s`` at (x, y0) and walks across y at ``vy``; blind to the robot."""
+    rows = []
+    for k in range(0, 200):
+        t = t_appear_s + 0.4 * k
+        rows.append(f"{round(t / 0.04)} 1 {x_m} {y0_m + vy_mps * 0.4 * k}")
+    return PedestrianReplay(parse_eth_ucy("\n".join(rows) + "\n", frame_dt_s=0.04))
+
+
+def _sudden(planner: LocalPlannerKind, velocity: VelocityManagerConfig) -> tuple:
+    grid = _room()
+    start, goal = np.array([1.5, 4.0]), np.array([10.5, 4.0])
+    # the robot reaches x = 4 after ~8 s; the person appears 2.5 m to its side and crosses its path there
+    person = _crossing_person(6.0, 4.8, 1.5, 0.9)
+    world = _world(grid, start, goal, person, seed=0)
+    path = np.stack([np.linspace(start[0], goal[0], 91), np.full(91, 4.0)], 1)
+    cfg = EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=60.0, velocity=velocity)
+    return run_episode(world, None, _navigator(0, planner), cfg, fixed_path_xy_m=path), world
+
+
+def test_sudden_person_across_the_path_is_avoided() -> None:
+    res, world = _sudden(LocalPlannerKind.PFMPEPC, VelocityManagerConfig(stop_distance_m=0.1))
+    assert res.outcome == "success" and world.collision_count == 0
+    assert res.min_person_distance_m > 0.0
+    # the same scene is a collision for the follower without the safety stop: the test can fail
+    blind, world2 = _sudden(LocalPlannerKind.FOLLOWER, VelocityManagerConfig(stop_distance_m=-1.0))
+    assert world2.collision_count > 0 and blind.min_person_distance_m < 0.0
+
+
+def test_boxed_in_robot_runs_the_recovery_sequence_in_order_then_blocked() -> None:
+    """People standing all around the robot: PF-MPEPC is blocked, the four behaviours run, then hazard."""
+    grid = _room()
+    ang = np.linspace(0.0, 2 * math.pi, 10, endpoint=False)
+    ring = np.stack([6.0 + 0.62 * np.cos(ang), 4.0 + 0.62 * np.sin(ang)], 1)
+    rows = [f"{f} {i} {x} {y}" for f in (0, 10_000) for i, (x, y) in enumerate(ring)]
+    crowd = PedestrianReplay(parse_eth_ucy("\n".join(rows) + "\n"))  # they stand still
+    world = _world(grid, np.array([6.0, 4.0]), np.array([10.0, 4.0]), crowd, seed=0)
+    path = np.stack([np.linspace(6.0, 10.0, 41), np.full(41, 4.0)], 1)
+    rec = RecoveryParams(patience_s=1.0, settle_s=1.0, rotate_speed_radps=0.5)
+    cfg = EpisodeConfig(goal_xy_m=(10.0, 4.0), max_time_s=45.0, recovery=rec)
+    res = run_episode(world, None, _navigator(1), cfg, fixed_path_xy_m=path)
+    assert res.outcome == "timeout"
+    assert res.recoveries == tuple(b.value for b in SEQUENCE)
+    assert res.lights[-1] == ("hazard",)
+    assert any("rotate" in lt for lt in res.lights)  # all lights blink while rotating in place
+    heading = np.unwrap(res.poses[:, 2])
+    assert heading.max() - heading.min() > 2 * 2 * math.pi - 0.5  # two full turns in place
+    assert np.hypot(*(res.poses[:, :2] - res.poses[0, :2]).T).max() < 0.1  # never pushed into people
+    assert world.collision_count == 0
