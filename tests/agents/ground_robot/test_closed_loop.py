@@ -89,8 +89,9 @@ def _crossing_people(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, n
     robot's start. None if the map has
     fewer than ``n`` such lines for this route.
     """
-    route = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
-                           np.random.default_rng(9)).step(np.zeros((0, 2)), None, (*start, 0.0), 0.0).path_xy_m
+    pl = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
+                        np.random.default_rng(9))
+    route = pl.step(np.zeros((0, 2)), None, (*start, 0.0), 0.0).path_xy_m
     tree = cKDTree(route)
     mid = route[len(route) // 5 : -len(route) // 5]
     free = free_cells_xy(grid, 0.3)
@@ -143,7 +144,7 @@ def _room() -> OccupancyGrid:
 
 
 def _crossing_person(t_appear_s: float, x_m: float, y0_m: float, vy_mps: float) -> PedestrianReplay:
-    """One person who appears at ``t_appear_s`` at (x, y0) and walks across y at ``vy``; blind to the robot."""
+    """One person appearing at ``t_appear_s`` at (x, y0), walking across y at ``vy``; blind to the robot."""
     rows = []
     for k in range(0, 200):
         t = t_appear_s + 0.4 * k
