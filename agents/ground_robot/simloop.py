@@ -100,10 +100,13 @@ class EpisodeResult:
     poses: FloatArray
     lights: tuple[tuple[str, ...], ...]
 
+    goal_tolerance_m: float = 0.0
+
     @property
     def path_length_ratio(self) -> float:
-        """Driven length over the straight start-goal distance."""
-        return self.path_length_m / self.straight_m if self.straight_m > 0 else math.nan
+        """Driven length over the straight distance from the start to the goal region's edge."""
+        d = self.straight_m - self.goal_tolerance_m
+        return self.path_length_m / d if d > 0 else math.nan
 
 
 def _people_seen(obs: RobotObservation, range_m: float) -> tuple[FloatArray, FloatArray]:
@@ -207,4 +210,4 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
     n = len(speeds)
     return EpisodeResult(outcome, n * world.dt_s, length, float(np.hypot(*(goal - start))), min_d,
                          danger / max(n, 1), longest, stopped_total, jerk, collisions, walls,
-                         tuple(recoveries), pa, tuple(lights_log))
+                         tuple(recoveries), pa, tuple(lights_log), config.goal_tolerance_m)

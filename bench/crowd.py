@@ -1,0 +1,222 @@
+"""The crowd benchmark (SPEC §5; issue 5): our navigation against baselines among simulated and real crowds.
+
+Scenarios
+    ``circle_invisible_{5,10,20}``  CrowdNav circle crossing (radius 4 m, robot (0,-4) -> (0,4)), people
+                                    who do not see the robot (CrowdNav's "invisible" setting);
+    ``circle_social_{5,10,20}``     the same, people who react to the robot (social force);
+    ``replay_{zara01,zara02,hotel,students003}``  real ETH/UCY trajectories (data frame = map frame, an
+                                    open map over the scene), the robot crossing the main flow through the
+                                    scene centre, each seed a different time window.
+Planners
+    ``ours``      the dynamic planner of Ch. 7 (keep / repair / replan) + PF-MPEPC (Ch. 8, Table 9.1);
+    ``scratch``   Informed-RRT* replanned from scratch every loop + PF-MPEPC;
+    ``vfh``       VFH+ alone on the straight line to the goal (a reactive baseline);
+    ``straight``  straight-line pure pursuit (the waypoint follower) with the safety stop.
+All share the on-board velocity manager (safety stop 0.1 m ahead) and the recovery sequence.
+
+Metrics (CrowdNav / HuNavSim): success, collision and timeout rates; time to goal and path length ratio
+(successful episodes); minimum distance to people (surface to surface); danger frequency (share of time
+closer than 0.2 m); time stopped; freezing (share of episodes with a stop > 2 s while a path exists);
+jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
+
+Usage: ``python bench/crowd.py [--seeds 2] [--scenarios a,b] [--planners ours,vfh] [--markdown]``.
+The default (2 seeds, everything) takes about 10 minutes on the shared 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
+from agents.ground_robot.simloop import EpisodeConfig, EpisodeResult, StraightLine, run_episode  # noqa: E402
+from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
+from app.navigation.dynamic.reference import ReplanEveryLoop  # noqa: E402
+from sim.robot import (  # noqa: E402
+    DiffDriveBase,
+    Lidar,
+    LidarConfig,
+    OccupancyGrid,
+    PedestrianReplay,
+    Pose2D,
+    RigidTransform2D,
+    RobotWorld,
+    SocialForceCrowd,
+    circle_crossing,
+    grid_from_rectangles,
+    load_pedestrians,
+)
+from sim.world_driver import REPLAY_SCENES  # noqa: E402
+
+DATA = REPO.parent / "shared" / "data" / "pedestrians"
+R_ROBOT = 0.25
+PLAN_EVERY = 4  # world steps (0.1 s) per global-planner loop: 2.5 Hz
+PLANNERS = ("ours", "scratch", "vfh", "straight")
+SCENARIOS = (
+    "circle_invisible_5", "circle_invisible_10", "circle_invisible_20",
+    "circle_social_5", "circle_social_10", "circle_social_20",
+    "replay_zara01", "replay_zara02", "replay_hotel", "replay_students003",
+)
+
+
+@dataclass
+class Scene:
+    grid: OccupancyGrid
+    start: np.ndarray
+    goal: np.ndarray
+    people: Any
+    max_time_s: float
+
+
+def _room(cx: float, cy: float, half_m: float) -> tuple[OccupancyGrid, np.ndarray]:
+    """An open square room of side 2 half_m centred on (cx, cy), walls 0.1 m; returns grid and its offset."""
+    size = 2.0 * half_m
+    return grid_from_rectangles(size, size, 0.05, [], wall_thickness_m=0.1), np.array([cx - half_m, cy - half_m])
+
+
+_TRACKS: dict[str, Any] = {}
+
+
+def scene(name: str, seed: int) -> Scene:
+    """Build the scenario ``name`` for ``seed``."""
+    rng = np.random.default_rng(seed)
+    if name.startswith("circle_"):
+        _, kind, n = name.split("_")
+        half = 7.0
+        grid, off = _room(0.0, 0.0, half)
+        robot = np.array([[0.0, -4.0], [0.0, 4.0]])
+        for _ in range(1000):  # CrowdNav also keeps the people's starts and goals off the robot's
+            starts, goals = circle_crossing(int(n), 4.0, rng)
+            pts = np.concatenate([starts, goals])
+            if np.hypot(*(pts[:, None] - robot[None]).transpose(2, 0, 1)).min() > 2 * 0.25 + 0.2:
+                break
+        # the room's grid frame starts at (0, 0): shift everything by +half
+        shift = np.array([half, half])
+        people = SocialForceCrowd(starts + shift, goals + shift, grid=grid, rng=rng, sees_robot=kind == "social")
+        return Scene(grid, np.array([0.0, -4.0]) + shift, np.array([0.0, 4.0]) + shift, people, 30.0)
+    scene_name = name.removeprefix("replay_")
+    tracks = _TRACKS.get(scene_name)
+    if tracks is None:
+        tracks = _TRACKS[scene_name] = load_pedestrians(DATA / REPLAY_SCENES[scene_name])
+    xy = tracks.xy_m
+    lo, hi = np.percentile(xy, 5, axis=0), np.percentile(xy, 95, axis=0)
+    centre = 0.5 * (lo + hi)
+    half = float(max(hi - lo)) / 2.0 + 3.0
+    grid, off = _room(float(centre[0]), float(centre[1]), half)
+    # main flow: principal axis of the per-person displacement directions
+    disp = []
+    for pid in np.unique(tracks.ped_id):
+        p = xy[tracks.ped_id == pid]
+        if len(p) > 1:
+            d = p[-1] - p[0]
+            if np.hypot(*d) > 1.0:
+                disp.append(d / np.hypot(*d))
+    dv = np.array(disp)
+    w, v = np.linalg.eigh(dv.T @ dv)
+    flow = v[:, -1]
+    across = np.array([-flow[1], flow[0]])
+    length = min(8.0, float(np.abs((hi - lo) @ np.abs(across))) + 2.0)
+    start, goal = centre - 0.5 * length * across, centre + 0.5 * length * across
+    tf = RigidTransform2D(0.0, -float(off[0]), -float(off[1]))  # data frame -> room grid frame
+    t0, t1 = float(tracks.frame.min()) * tracks.frame_dt_s, float(tracks.frame.max()) * tracks.frame_dt_s
+    offset = float(rng.uniform(t0, max(t0, t1 - 60.0)))
+    people = PedestrianReplay(tracks, tf, time_offset_s=offset)
+    return Scene(grid, tf.apply(start[None])[0], tf.apply(goal[None])[0], people, 40.0)
+
+
+def run(name: str, planner_name: str, seed: int) -> EpisodeResult:
+    """One episode."""
+    sc = scene(name, seed)
+    th = math.atan2(*(sc.goal - sc.start)[::-1])
+    world = RobotWorld(sc.grid, DiffDriveBase(Pose2D(sc.start[0], sc.start[1], th)),
+                       Lidar(LidarConfig(n_beams=541, range_max_m=5.5)), np.random.default_rng(seed + 1000),
+                       people=sc.people, robot_radius_m=R_ROBOT)
+    rng = np.random.default_rng(seed + 2000)
+    dp = DynamicPlannerParams(robot_radius_m=0.3, loop_rate_hz=10.0 / PLAN_EVERY)
+    planner: Any
+    if planner_name == "ours":
+        planner, kind = DynamicPlanner(sc.grid, sc.goal, dp, rng), LocalPlannerKind.PFMPEPC
+    elif planner_name == "scratch":
+        planner, kind = ReplanEveryLoop(sc.grid, sc.goal, dp, rng), LocalPlannerKind.PFMPEPC
+    elif planner_name == "vfh":
+        planner, kind = StraightLine(sc.goal), LocalPlannerKind.VFH
+    elif planner_name == "straight":
+        planner, kind = StraightLine(sc.goal), LocalPlannerKind.FOLLOWER
+    else:
+        raise ValueError(planner_name)
+    nav = PathNavigator(NavigationParams(planner=kind, robot_radius_m=R_ROBOT), rng)
+    cfg = EpisodeConfig(goal_xy_m=(float(sc.goal[0]), float(sc.goal[1])), max_time_s=sc.max_time_s,
+                        plan_every=PLAN_EVERY, stop_on_collision=True, people_from_scan_range_m=5.5)
+    return run_episode(world, planner, nav, cfg)
+
+
+def summarise(results: list[EpisodeResult]) -> dict[str, float]:
+    """Rates and means over episodes."""
+    n = len(results)
+    ok = [r for r in results if r.outcome == "success"]
+
+    def mean(xs: list[float]) -> float:
+        return float(np.mean(xs)) if xs else math.nan
+
+    return {
+        "success": sum(r.outcome == "success" for r in results) / n,
+        "collision": sum(r.outcome == "collision" for r in results) / n,
+        "timeout": sum(r.outcome == "timeout" for r in results) / n,
+        "time_s": mean([r.time_s for r in ok]),
+        "length_ratio": mean([r.path_length_ratio for r in ok]),
+        "min_dist_m": mean([r.min_person_distance_m for r in results if math.isfinite(r.min_person_distance_m)]),
+        "danger": mean([r.danger_fraction for r in results]),
+        "stopped_s": mean([r.time_stopped_s for r in results]),
+        "freezing": sum(r.longest_stop_with_path_s > 2.0 for r in results) / n,
+        "jerk": mean([r.mean_jerk_mps3 for r in results]),
+    }
+
+
+COLS = ("success", "collision", "timeout", "time_s", "length_ratio", "min_dist_m", "danger", "stopped_s",
+        "freezing", "jerk")
+
+
+def table(name: str, rows: dict[str, dict[str, float]], n_seeds: int) -> str:
+    """One Markdown table per scenario."""
+    out = [f"### {name} ({n_seeds} seeds)", "", "| planner | " + " | ".join(COLS) + " |",
+           "|---" * (len(COLS) + 1) + "|"]
+    for p, m in rows.items():
+        out.append(f"| {p} | " + " | ".join("-" if math.isnan(m[c]) else f"{m[c]:.2f}" for c in COLS) + " |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--planners", default=",".join(PLANNERS))
+    args = ap.parse_args(argv)
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    planners = [p for p in args.planners.split(",") if p]
+    t_all = time.perf_counter()
+    run(scenarios[0], "ours", 0) if "ours" in planners or "scratch" in planners else None  # numba warm-up
+    for name in scenarios:
+        rows: dict[str, dict[str, float]] = {}
+        for p in planners:
+            t0 = time.perf_counter()
+            res = [run(name, p, s) for s in range(args.first_seed, args.first_seed + args.seeds)]
+            rows[p] = summarise(res)
+            print(f"# {name} {p}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+        print(table(name, rows, args.seeds), "\n", flush=True)
+    print(f"# total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
