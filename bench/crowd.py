@@ -81,7 +81,8 @@ class Scene:
 def _room(cx: float, cy: float, half_m: float) -> tuple[OccupancyGrid, np.ndarray]:
     """An open square room of side 2 half_m centred on (cx, cy), walls 0.1 m; returns grid and its offset."""
     size = 2.0 * half_m
-    return grid_from_rectangles(size, size, 0.05, [], wall_thickness_m=0.1), np.array([cx - half_m, cy - half_m])
+    grid = grid_from_rectangles(size, size, 0.05, [], wall_thickness_m=0.1)
+    return grid, np.array([cx - half_m, cy - half_m])
 
 
 _TRACKS: dict[str, Any] = {}
@@ -102,7 +103,8 @@ def scene(name: str, seed: int) -> Scene:
                 break
         # the room's grid frame starts at (0, 0): shift everything by +half
         shift = np.array([half, half])
-        people = SocialForceCrowd(starts + shift, goals + shift, grid=grid, rng=rng, sees_robot=kind == "social")
+        people = SocialForceCrowd(starts + shift, goals + shift, grid=grid, rng=rng,
+                                  sees_robot=kind == "social")
         return Scene(grid, np.array([0.0, -4.0]) + shift, np.array([0.0, 4.0]) + shift, people, 30.0)
     scene_name = name.removeprefix("replay_")
     tracks = _TRACKS.get(scene_name)
@@ -122,7 +124,7 @@ def scene(name: str, seed: int) -> Scene:
             if np.hypot(*d) > 1.0:
                 disp.append(d / np.hypot(*d))
     dv = np.array(disp)
-    w, v = np.linalg.eigh(dv.T @ dv)
+    _, v = np.linalg.eigh(dv.T @ dv)
     flow = v[:, -1]
     across = np.array([-flow[1], flow[0]])
     length = min(8.0, float(np.abs((hi - lo) @ np.abs(across))) + 2.0)
@@ -174,7 +176,8 @@ def summarise(results: list[EpisodeResult]) -> dict[str, float]:
         "timeout": sum(r.outcome == "timeout" for r in results) / n,
         "time_s": mean([r.time_s for r in ok]),
         "length_ratio": mean([r.path_length_ratio for r in ok]),
-        "min_dist_m": mean([r.min_person_distance_m for r in results if math.isfinite(r.min_person_distance_m)]),
+        "min_dist_m": mean([r.min_person_distance_m for r in results
+                            if math.isfinite(r.min_person_distance_m)]),
         "danger": mean([r.danger_fraction for r in results]),
         "stopped_s": mean([r.time_stopped_s for r in results]),
         "freezing": sum(r.longest_stop_with_path_s > 2.0 for r in results) / n,
