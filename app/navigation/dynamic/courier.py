@@ -206,6 +206,6 @@ def courier_plan(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float, flo
     path = pdef.getSolutionPath()
     pts = np.array([(path.getState(i)[0], path.getState(i)[1]) for i in range(path.getStateCount())])
     cost = float(path.cost(obj).value())
-    dense = interpolate(pts, params.interp_step_m)
+    dense = interpolate(pts, params.interp_step_m, space)  # chords never cut a corner
     return ground_success(space, dense, planner=name, params=prm, solve_time_s=time.perf_counter() - t0,
                           nodes=nodes, extras={"cost": cost, "waypoints_xy_m": pts})

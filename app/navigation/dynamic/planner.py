@@ -14,7 +14,9 @@ One :meth:`DynamicPlanner.step` call is one pass of Alg. 9's loop body:
    ("in case of a failure, a new path must be computed").
 4. ``LocalShortcut``, ``Smoother``, ``Interpolate`` (lines 15-17, :mod:`.postprocess`), states every
    0.10 m. The path handed out always starts at the robot (or at the nearest valid state when a person
-   stands within the tolerance of the robot) and is valid in this loop's search space.
+   stands within the tolerance of the robot) and is valid in this loop's search space (hence in the
+   static map too): the resampling keeps validity, and a final check turns a path that is not valid
+   into a failed loop (the valid prefix of last loop's path is handed out, the next loop replans).
 
 The loop rate is the caller's: it calls :meth:`step` every ``1 / loop_rate_hz`` seconds and the planner
 spends at most ``replan_budget_fraction`` of that period optimising a from-scratch path (it keeps growing
@@ -418,6 +420,10 @@ class DynamicPlanner:
             if not bool(space.states_valid(self.goal[None])[0]):
                 raise GoalBlocked(self._cell(self.goal))
             action, path, chi, nodes = self._plan(space, robot, start)
+            path = postprocess(space, path, step_m=prm.interp_step_m, window_m=prm.shortcut_window_m,
+                               corner_m=prm.corner_m)  # lines 15-17
+            if not space.path_valid(path):  # the gate: nothing invalid in this loop's space is handed out
+                raise NoPathFound(f"the {action.value} path is not valid in this loop's search space")
         except NavigationError as err:
             partial = self._valid_prefix(space, robot)
             self.path = np.zeros((0, 2))
@@ -425,8 +431,6 @@ class DynamicPlanner:
                                  solve_time_s=time.perf_counter() - t0, nodes=nodes,
                                  extras={"partial_path_xy_m": partial})
             return self._out(LoopAction.FAILED, chi, res, now_s, t0, space)
-        path = postprocess(space, path, step_m=prm.interp_step_m, window_m=prm.shortcut_window_m,
-                           corner_m=prm.corner_m)  # lines 15-17
         self.path = path
         res = ground_success(space, path, planner=self.name, params=self._params(),
                              solve_time_s=time.perf_counter() - t0, nodes=nodes,

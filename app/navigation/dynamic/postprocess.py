@@ -13,6 +13,11 @@ invalid: every candidate is checked on the :class:`SearchSpace` (robot radius as
   both edges). Where the rounded path is not valid, ``d`` of the corners concerned is halved, down to 0
   (the original, valid corner): smoothing keeps the clearance the robot needs.
 * :func:`interpolate` puts a state every ``step_m`` (0.10 m in the thesis) of arc length, goal last.
+  Resampling at fixed arc length drops the polyline's own vertices, so each chord that spans a vertex
+  cuts that corner; the shortcut and the rounding leave vertices on the very edge of the inflated
+  obstacles (the farthest valid jump grazes them), so such a chord can cross a blocked cell. Given the
+  search space, every invalid chord gets the vertices it skipped put back: the pieces are then parts of
+  the polyline's own (valid) edges, and spacing stays ``<= step_m``.
 """
 
 from __future__ import annotations
@@ -148,8 +153,13 @@ def smooth_corners(space: SearchSpace, path_xy_m: NDArray[Any], corner_m: float 
     return q
 
 
-def interpolate(path_xy_m: NDArray[Any], step_m: float = 0.10) -> FloatArray:
+def interpolate(path_xy_m: NDArray[Any], step_m: float = 0.10,
+                space: SearchSpace | None = None) -> FloatArray:
     """Resample a polyline with one state every ``step_m`` of arc length; first and last states kept.
+
+    With ``space``, a chord between two consecutive samples that is not valid there (it cuts a corner of
+    the polyline across a blocked cell) is replaced by the polyline itself: the vertices it skipped are
+    inserted. A valid polyline thus gives a valid resampled one, with states ``<= step_m`` apart.
 
     Examples
     --------
@@ -157,6 +167,17 @@ def interpolate(path_xy_m: NDArray[Any], step_m: float = 0.10) -> FloatArray:
     [0.0, 0.1, 0.2, 0.3, 0.35]
     >>> interpolate(np.zeros((0, 2))).shape
     (0, 2)
+    >>> occ = np.zeros((30, 30), bool); occ[15:, 15:] = True
+    >>> class G:
+    ...     occupied = occ; free = ~occ; resolution_m = 0.1
+    ...     class origin: x_m = 0.0; y_m = 0.0; theta_rad = 0.0
+    >>> s = SearchSpace.from_map(G(), 0.1)
+    >>> corner = np.array([[1.395, 2.745], [1.395, 1.395], [2.795, 1.395]])  # hugs the inflated block
+    >>> bool(s.path_valid(corner)), bool(s.path_valid(interpolate(corner, 0.1)))
+    (True, False)
+    >>> q = interpolate(corner, 0.1, s)
+    >>> bool(s.path_valid(q)), bool((abs(q - [1.395, 1.395]).sum(axis=1) < 1e-12).any())
+    (True, True)
     """
     p = _dedupe(np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2))
     if len(p) < 2:
@@ -167,19 +188,39 @@ def interpolate(path_xy_m: NDArray[Any], step_m: float = 0.10) -> FloatArray:
     if total - t[-1] < 1e-6:
         t = t[:-1]
     t = np.concatenate([t, [total]])
-    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+    q = np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+    if space is None:
+        return q
+    bad = np.nonzero(~space.segments_valid(q[:-1], q[1:]))[0]
+    if len(bad) == 0:
+        return q
+    pieces: list[FloatArray] = []
+    last = 0  # q[:last] already placed
+    for k in bad:
+        lo = int(np.searchsorted(s, t[k], side="right"))  # vertices strictly between t[k] and t[k+1]
+        hi = int(np.searchsorted(s, t[k + 1], side="left"))
+        pieces.append(q[last : k + 1])
+        pieces.append(p[lo:hi])
+        last = k + 1
+    pieces.append(q[last:])
+    return _dedupe(np.concatenate(pieces))
 
 
 def postprocess(space: SearchSpace, path_xy_m: NDArray[Any], *, step_m: float = 0.10,
                 window_m: float = 4.0, corner_m: float = 0.5) -> FloatArray:
     """``Interpolate(Smoother(LocalShortcut(path)))`` (Alg. 9 lines 15-17); validity re-checked at the end.
 
-    Resampling a rounded corner takes chords of the curve; if a chord crosses a blocked cell the corner-free
-    path is used instead (its chords lie on valid edges).
+    The resampling is validity-preserving (:func:`interpolate` with the space), so a valid input gives a
+    valid output. Each stage is still checked: if the smoothed path does not come out valid, the
+    shortcut one is used, then the input itself (an invalid input gives an invalid output; the caller
+    must check, as :meth:`~app.navigation.dynamic.planner.DynamicPlanner.step` does).
     """
-    sc = local_shortcut(space, path_xy_m, window_m)
+    p = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
+    sc = local_shortcut(space, p, window_m)
     sm = smooth_corners(space, sc, corner_m)
-    out = interpolate(sm, step_m)
-    if len(out) > 1 and not space.segments_valid(out[:-1], out[1:]).all():
-        out = interpolate(sc, step_m)
+    out = interpolate(sm, step_m, space)
+    for fallback in (sc, p):
+        if len(out) == 0 or space.path_valid(out):
+            break
+        out = interpolate(fallback, step_m, space)
     return out
