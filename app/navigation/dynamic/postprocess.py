@@ -196,7 +196,7 @@ def interpolate(path_xy_m: NDArray[Any], step_m: float = 0.10,
         return q
     pieces: list[FloatArray] = []
     last = 0  # q[:last] already placed
-    for k in bad:
+    for k in bad.tolist():
         lo = int(np.searchsorted(s, t[k], side="right"))  # vertices strictly between t[k] and t[k+1]
         hi = int(np.searchsorted(s, t[k + 1], side="left"))
         pieces.append(q[last : k + 1])
