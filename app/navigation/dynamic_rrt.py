@@ -13,6 +13,13 @@ compiled line integral of :mod:`app.navigation.risk_integral`.
   are added by the RRT* step (so the tree grows, as the "Nodes" column of Table 4.6 shows).
 
 Frame and units as in :mod:`app.navigation.risk_integral`; costs are expected casualties.
+
+Tree invariant: every node stores the cost of the edge to its parent (``edge``) and its cost is
+``cost[parent] + edge``, recomputed down a rewired subtree from the stored edges (never shifted by a
+difference, which rounds: a child could end up an ulp cheaper than its parent across a zero-risk edge,
+and the rewiring test would then hang an ancestor under its own descendant, a cycle). With edge costs
+>= 0 a descendant never costs less than its ancestors, so rewiring cannot create a cycle; the risk map
+must therefore hold no negative value (checked).
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ from numba import njit
 
 from app.navigation.risk_integral import SECONDS_PER_HOUR, GridGeometry, _risk_m, path_time_integrated_risk
 from app.navigation.riskrrtx import TreePath, _cell_ok
-from app.navigation.rrtx_spatial import bucket_insert, near_nodes, nearest_node
+from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node
 
 __all__ = ["DynamicRRTStar", "DynamicRRTStarParams"]
 
@@ -94,35 +101,47 @@ def _attach(v: int, p: int, parent: IntArray, first_child: IntArray, next_sib: I
 
 
 @njit(cache=True)
-def _shift_subtree(v: int, delta: float, cost: FloatArray, first_child: IntArray, next_sib: IntArray,
-                   stack: IntArray) -> None:  # pragma: no cover - compiled
-    """Subtract ``delta`` from the cost of every node of the subtree of ``v`` (v included)."""
-    top = 0
+def _propagate(v: int, cost: FloatArray, edge: FloatArray, first_child: IntArray, next_sib: IntArray,
+               stack: IntArray) -> bool:  # pragma: no cover - compiled
+    """Recompute ``cost[c] = cost[parent] + edge[c]`` (4.16) for every descendant of ``v`` (v excluded).
+
+    The costs are rebuilt from the stored edge costs, so they stay the sums along the tree (no drift) and
+    a child never costs less than its parent. Returns False, with the tree left as it is, if the subtree
+    holds more nodes than ``stack`` (only possible with a cycle, i.e. a corrupted tree).
+    """
+    cap = stack.shape[0]
     stack[0] = v
     top = 1
     while top > 0:
         top -= 1
         u = stack[top]
-        cost[u] -= delta
         c = first_child[u]
         while c >= 0:
+            if top >= cap:
+                return False
+            cost[c] = cost[u] + edge[c]
             stack[top] = c
             top += 1
             c = next_sib[c]
+    return True
 
 
 @njit(cache=True)
 def _extend(
     x: float, y: float, saturate: bool, risk: FloatArray, gox: float, goy: float, cell: float,
-    xy: FloatArray, status: IntArray, cost: FloatArray, parent: IntArray, first_child: IntArray,
-    next_sib: IntArray, prev_sib: IntArray, counts: IntArray, head: IntArray, nxt: IntArray, box: float,
-    boy: float, bm: float, nbx: int, nby: int, delta: float, r_ball: float, buf: IntArray, stack: IntArray,
+    xy: FloatArray, status: IntArray, cost: FloatArray, edge: FloatArray, parent: IntArray,
+    first_child: IntArray, next_sib: IntArray, prev_sib: IntArray, counts: IntArray, head: IntArray,
+    nxt: IntArray, box: float, boy: float, bm: float, nbx: int, nby: int, delta: float, r_ball: float,
+    buf: IntArray, stack: IntArray,
 ) -> int:  # pragma: no cover - compiled
-    """One RRT* step towards (x, y); returns the new node or -1 if nothing was added."""
+    """One RRT* step towards (x, y); returns the new node, -1 if nothing was added, -2 if the tree is
+    corrupted (a cycle met while propagating a rewiring)."""
     if not _cell_ok(risk, gox, goy, cell, x, y):
         return -1
     if saturate:
         nn = nearest_node(x, y, xy, status, MEMBER, head, nxt, box, boy, bm, nbx, nby)
+        if nn < 0:
+            return -1
         dx = x - xy[nn, 0]
         dy = y - xy[nn, 1]
         d = math.hypot(dx, dy)
@@ -135,12 +154,14 @@ def _extend(
     ws = np.empty(k)
     best = -1
     best_c = math.inf
+    best_w = math.inf
     for a in range(k):
         u = buf[a]
         w = _risk_m(risk, gox, goy, cell, xy[u, 0], xy[u, 1], x, y)
         ws[a] = w
         if cost[u] + w < best_c:
             best_c = cost[u] + w
+            best_w = w
             best = u
     if best < 0:
         return -1
@@ -150,6 +171,7 @@ def _extend(
     xy[v, 1] = y
     status[v] = MEMBER
     cost[v] = best_c
+    edge[v] = best_w
     first_child[v] = -1
     _attach(v, best, parent, first_child, next_sib, prev_sib)
     bucket_insert(v, xy, head, nxt, box, boy, bm, nbx, nby)
@@ -158,36 +180,49 @@ def _extend(
         w = ws[a]
         if u == best or w == math.inf:
             continue
+        if u == GOAL:  # the root keeps no parent
+            continue
+        # v descends from every ancestor u' of best and cost[v] >= cost[u'] (edges >= 0, costs rebuilt
+        # from the edges), so c < cost[u] never holds for an ancestor: no cycle
         c = best_c + w
         if c < cost[u]:
             _detach(u, parent, first_child, next_sib, prev_sib)
             _attach(u, v, parent, first_child, next_sib, prev_sib)
-            _shift_subtree(u, cost[u] - c, cost, first_child, next_sib, stack)
+            cost[u] = c
+            edge[u] = w
+            if not _propagate(u, cost, edge, first_child, next_sib, stack):
+                return -2
     return v
 
 
 @njit(cache=True)
 def _grow(
     samples: FloatArray, risk: FloatArray, gox: float, goy: float, cell: float,
-    xy: FloatArray, status: IntArray, cost: FloatArray, parent: IntArray, first_child: IntArray,
-    next_sib: IntArray, prev_sib: IntArray, counts: IntArray, head: IntArray, nxt: IntArray, box: float,
-    boy: float, bm: float, nbx: int, nby: int, delta: float, r_ball: float, buf: IntArray, stack: IntArray,
-) -> None:  # pragma: no cover - compiled
+    xy: FloatArray, status: IntArray, cost: FloatArray, edge: FloatArray, parent: IntArray,
+    first_child: IntArray, next_sib: IntArray, prev_sib: IntArray, counts: IntArray, head: IntArray,
+    nxt: IntArray, box: float, boy: float, bm: float, nbx: int, nby: int, delta: float, r_ball: float,
+    buf: IntArray, stack: IntArray,
+) -> bool:  # pragma: no cover - compiled
+    """RRT* steps towards every sample; False if the tree was found corrupted (stops there)."""
     for k in range(samples.shape[0]):
-        _extend(samples[k, 0], samples[k, 1], True, risk, gox, goy, cell, xy, status, cost, parent,
-                first_child, next_sib, prev_sib, counts, head, nxt, box, boy, bm, nbx, nby, delta, r_ball,
-                buf, stack)
+        r = _extend(samples[k, 0], samples[k, 1], True, risk, gox, goy, cell, xy, status, cost, edge,
+                    parent, first_child, next_sib, prev_sib, counts, head, nxt, box, boy, bm, nbx, nby,
+                    delta, r_ball, buf, stack)
+        if r == -2:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _reprice_and_prune(
     risk: FloatArray, gox: float, goy: float, cell: float, xy: FloatArray, status: IntArray,
-    cost: FloatArray, parent: IntArray, first_child: IntArray, next_sib: IntArray, prev_sib: IntArray,
-    queue: IntArray,
+    cost: FloatArray, edge: FloatArray, parent: IntArray, first_child: IntArray, next_sib: IntArray,
+    prev_sib: IntArray, queue: IntArray,
 ) -> int:  # pragma: no cover - compiled
     """BFS from the root: new edge costs down the tree; prune invalid nodes with their subtrees.
 
-    Returns the number of pruned nodes."""
+    Returns the number of pruned nodes, -1 if the tree holds more nodes than ``queue`` (a cycle)."""
+    cap = queue.shape[0]
     pruned = 0
     qh = 0
     qt = 0
@@ -198,6 +233,8 @@ def _reprice_and_prune(
         qh += 1
         c = first_child[v]
         while c >= 0:
+            if qt >= cap:
+                return -1
             nx = next_sib[c]
             if status[v] == REMOVED:
                 status[c] = REMOVED
@@ -206,6 +243,7 @@ def _reprice_and_prune(
                 if w == math.inf:
                     status[c] = REMOVED
                 else:
+                    edge[c] = w
                     cost[c] = cost[v] + w
             if status[c] == REMOVED:
                 cost[c] = math.inf
@@ -240,6 +278,7 @@ class DynamicRRTStar:
     _xy: FloatArray
     _status: IntArray
     _cost: FloatArray
+    _edge: FloatArray
     _parent: IntArray
     _first_child: IntArray
     _next_sib: IntArray
@@ -261,7 +300,7 @@ class DynamicRRTStar:
         self.geometry = geometry
         self.speed_mps = float(speed_mps)
         self._rng = rng
-        self._risk = np.ascontiguousarray(risk_per_h, dtype=np.float64)
+        self._risk = checked_risk_map(risk_per_h)
         rows, cols = self._risk.shape
         self._width_m = cols * geometry.cell_m
         self._height_m = rows * geometry.cell_m
@@ -279,17 +318,19 @@ class DynamicRRTStar:
         self._xy[GOAL] = goal
         self._status[GOAL] = MEMBER
         self._cost[GOAL] = 0.0
+        self._edge[GOAL] = 0.0
         self._counts[0] = 1
         bucket_insert(GOAL, self._xy, self._head, self._nxt, geometry.origin_x_m, geometry.origin_y_m,
                       self._bm, self._nbx, self._nby)
 
     def _alloc(self, cap: int) -> None:
         n = int(self._counts[0])
-        old = None if n == 0 else (self._xy, self._status, self._cost, self._parent, self._first_child,
-                                   self._next_sib, self._prev_sib, self._nxt)
+        old = None if n == 0 else (self._xy, self._status, self._cost, self._edge, self._parent,
+                                   self._first_child, self._next_sib, self._prev_sib, self._nxt)
         self._xy = np.zeros((cap, 2))
         self._status = np.full(cap, REMOVED, dtype=np.int64)
         self._cost = np.full(cap, np.inf)
+        self._edge = np.full(cap, np.inf)
         self._parent = np.full(cap, -1, dtype=np.int64)
         self._first_child = np.full(cap, -1, dtype=np.int64)
         self._next_sib = np.full(cap, -1, dtype=np.int64)
@@ -298,8 +339,9 @@ class DynamicRRTStar:
         self._buf = np.zeros(cap, dtype=np.int64)
         self._stack = np.zeros(cap, dtype=np.int64)
         if old is not None:
-            for new, o in zip((self._xy, self._status, self._cost, self._parent, self._first_child,
-                               self._next_sib, self._prev_sib, self._nxt), old, strict=True):
+            new_arrays = (self._xy, self._status, self._cost, self._edge, self._parent, self._first_child,
+                          self._next_sib, self._prev_sib, self._nxt)
+            for new, o in zip(new_arrays, old, strict=True):
                 new[:n] = o[:n]
 
     def _ensure(self, extra: int) -> None:
@@ -310,8 +352,8 @@ class DynamicRRTStar:
     def _state(self) -> tuple[Any, ...]:
         g = self.geometry
         return (self._risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy, self._status, self._cost,
-                self._parent, self._first_child, self._next_sib, self._prev_sib, self._counts, self._head,
-                self._nxt, g.origin_x_m, g.origin_y_m, self._bm, self._nbx, self._nby,
+                self._edge, self._parent, self._first_child, self._next_sib, self._prev_sib, self._counts,
+                self._head, self._nxt, g.origin_x_m, g.origin_y_m, self._bm, self._nbx, self._nby,
                 self.params.max_range_m, self.params.ball_radius_m, self._buf, self._stack)
 
     def _samples(self, n: int) -> FloatArray:
@@ -334,8 +376,14 @@ class DynamicRRTStar:
 
     def offline(self, n_samples: int) -> None:
         """RRT* with ``n_samples`` uniform samples."""
+        if n_samples < 0:
+            raise ValueError("n_samples must be >= 0")
         self._ensure(n_samples)
-        _grow(self._samples(n_samples), *self._state())
+        self._grow(self._samples(n_samples))
+
+    def _grow(self, samples: FloatArray) -> None:
+        if not _grow(samples, *self._state()):  # pragma: no cover - defensive, a cycle is a bug
+            raise RuntimeError("dynamic RRT*: the tree holds a cycle")
 
     def plan_from(self, position_xy_m: npt.ArrayLike) -> TreePath:
         """Branch from ``position_xy_m`` (joined to the tree by one RRT* step without saturation)."""
@@ -350,28 +398,34 @@ class DynamicRRTStar:
         if d[v] > 1e-9:
             self._ensure(1)
             v = int(_extend(float(p[0]), float(p[1]), False, *self._state()))
+            if v == -2:  # pragma: no cover - defensive
+                raise RuntimeError("dynamic RRT*: the tree holds a cycle")
         if v < 0 or not math.isfinite(self._cost[v]):
             return TreePath(np.zeros((0, 2)), math.inf, 0.0, self.n_nodes)
         idx = [v]
         while idx[-1] != GOAL:
             idx.append(int(self._parent[idx[-1]]))
+            if idx[-1] < 0 or len(idx) > n + 1:  # pragma: no cover - defensive, a cycle is a bug
+                raise RuntimeError("dynamic RRT*: the branch does not reach the goal")
         w = np.array(self._xy[idx])
         length = float(np.sum(np.hypot(*np.diff(w, axis=0).T))) if len(idx) > 1 else 0.0
         return TreePath(w, float(self._cost[v]) / self._scale, length, self.n_nodes)
 
     def online(self, current_position_xy_m: npt.ArrayLike, new_risk_per_h: FloatArray) -> TreePath:
         """New map: reprice the tree, prune the invalid branches, regrow, return the branch from x_bot."""
-        risk = np.ascontiguousarray(new_risk_per_h, dtype=np.float64)
+        risk = checked_risk_map(new_risk_per_h)
         if risk.shape != self._risk.shape:
             raise ValueError(f"risk map shape changed: {risk.shape} vs {self._risk.shape}")
         g = self.geometry
         if not _cell_ok(risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy[GOAL, 0], self._xy[GOAL, 1]):
             raise ValueError("the goal lies in a forbidden cell of the new map")
         self._risk = risk
-        _reprice_and_prune(risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy, self._status, self._cost,
-                           self._parent, self._first_child, self._next_sib, self._prev_sib, self._stack)
+        if _reprice_and_prune(risk, g.origin_x_m, g.origin_y_m, g.cell_m, self._xy, self._status, self._cost,
+                              self._edge, self._parent, self._first_child, self._next_sib, self._prev_sib,
+                              self._stack) < 0:  # pragma: no cover - defensive, a cycle is a bug
+            raise RuntimeError("dynamic RRT*: the tree holds a cycle")
         self._ensure(self.params.regrow_samples)
-        _grow(self._samples(self.params.regrow_samples), *self._state())
+        self._grow(self._samples(self.params.regrow_samples))
         return self.plan_from(current_position_xy_m)
 
     def path_cost_casualties(self, path: TreePath) -> float:

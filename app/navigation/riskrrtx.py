@@ -44,7 +44,7 @@ from app.navigation.risk_integral import (
     _risk_m,
     path_time_integrated_risk,
 )
-from app.navigation.rrtx_spatial import bucket_insert, near_nodes, nearest_node
+from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node
 
 __all__ = ["RiskRRTX", "RiskRRTXParams", "TreePath"]
 
@@ -324,8 +324,9 @@ class RiskRRTX:
     Parameters
     ----------
     risk_per_h : (rows, cols) float array
-        Risk map, casualties per flight hour; non-finite cells are forbidden (see
-        :mod:`app.navigation.risk_integral` for the frame).
+        Risk map, casualties per flight hour, >= 0; non-finite cells are forbidden (see
+        :mod:`app.navigation.risk_integral` for the frame). A negative value raises ValueError (a
+        negative edge cost would let the cascade hang a node under its own descendant and loop).
     geometry : GridGeometry
         Placement of the grid in the local ENU frame.
     goal_xy_m : (2,) array-like
@@ -365,7 +366,7 @@ class RiskRRTX:
         self.geometry = geometry
         self.speed_mps = float(speed_mps)
         self._rng = rng
-        self._risk = np.ascontiguousarray(risk_per_h, dtype=np.float64)
+        self._risk = checked_risk_map(risk_per_h)
         rows, cols = self._risk.shape
         self._width_m = cols * geometry.cell_m
         self._height_m = rows * geometry.cell_m
@@ -553,9 +554,10 @@ class RiskRRTX:
         Raises
         ------
         ValueError
-            If the map shape changed, or the goal or the position lies in a forbidden cell.
+            If the map shape changed or holds a negative value, or the goal or the position lies in a
+            forbidden cell.
         """
-        risk = np.ascontiguousarray(new_risk_per_h, dtype=np.float64)
+        risk = checked_risk_map(new_risk_per_h)
         if risk.shape != self._risk.shape:
             raise ValueError(f"risk map shape changed: {risk.shape} vs {self._risk.shape}")
         self._risk = risk

@@ -13,10 +13,31 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-__all__ = ["bucket_insert", "bucket_of", "near_nodes", "nearest_node"]
+__all__ = ["bucket_insert", "bucket_of", "checked_risk_map", "near_nodes", "nearest_node"]
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
+
+
+def checked_risk_map(risk_per_h: npt.ArrayLike) -> FloatArray:
+    """The risk map of a tree planner as a contiguous 2-D float64 array, checked.
+
+    Non-finite cells (``inf``, NaN) are forbidden. A negative value is refused: it would make an edge
+    cost negative, and then rewiring can hang a node under its own descendant (a cycle in the tree,
+    which the compiled kernels loop on forever or overrun their buffers with).
+
+    Raises
+    ------
+    ValueError
+        If the map is not 2-D or holds a negative value (e.g. the contract grid's -1 for forbidden:
+        convert it to ``inf`` first).
+    """
+    risk = np.ascontiguousarray(risk_per_h, dtype=np.float64)
+    if risk.ndim != 2:
+        raise ValueError(f"risk map must be 2-D, got shape {risk.shape}")
+    if np.any(risk < 0):
+        raise ValueError("risk map holds negative values; mark forbidden cells with inf, not -1")
+    return risk
 
 
 @njit(cache=True)

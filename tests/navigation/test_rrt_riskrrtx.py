@@ -176,3 +176,82 @@ def test_planner_through_the_registry_and_online_repair(base_map):
     per_h = default_registry().make("riskrrtx", rng=np.random.default_rng(4), n_samples=2000,
                                     objective="risk_per_h").plan(problem, 30.0)
     assert per_h.extras["objective_value"] == pytest.approx(per_h.expected_casualties, rel=1e-9)
+
+
+# ------------------------------------------------------------------ zero-risk areas, negative values
+# Real maps hold zero-risk cells (zero-cost edges); dynamic RRT* built a cycle there (see
+# test_rrt_dynamic.py). riskRRT^X rebuilds costs as lmc[parent] + w, so with w >= 0 a node never costs
+# less than its ancestors and its cascade cannot make a cycle; a negative value could (the cascade then
+# looped forever), so the map is checked.
+
+
+def zero_patch_map(seed: int, shape: tuple[int, int] = (40, 60)) -> np.ndarray:
+    f = gaussian_filter(np.random.default_rng(seed).random(shape), 3.0)
+    f = (f - f.min()) / (f.max() - f.min())
+    risk = np.where(f < 0.45, 0.0, 1e-7 * f)
+    risk[f > 0.85] = np.inf
+    return risk
+
+
+def assert_rrtx_invariants(t: RiskRRTX) -> None:
+    """Every node with a finite cost reaches the goal through finite-cost parents (no cycle), never costs
+    less than its parent, and the bucket lists hold every stored state exactly once."""
+    par, cost = t.parents(), t.node_costs_casualties()
+    n = len(par)
+    fin = np.nonzero(np.isfinite(cost))[0]
+    reached = np.zeros(n, dtype=bool)
+    reached[0] = True
+    for v in fin:
+        path, u = [], int(v)
+        while not reached[u]:
+            path.append(u)
+            u = int(par[u])
+            assert u >= 0 and math.isfinite(cost[u]), f"node {v}: branch leaves the tree"
+            assert len(path) <= n, f"node {v}: parent pointers form a cycle"
+        reached[path] = True
+    nonroot = fin[fin != 0]
+    assert np.all(cost[nonroot] >= cost[par[nonroot]])
+    seen = np.zeros(n, dtype=int)
+    for h in t._head:
+        v = int(h)
+        while v != -1:
+            seen[v] += 1
+            assert seen[v] == 1, f"state {v} twice in the bucket lists"
+            v = int(t._nxt[v])
+    assert np.all(seen == 1)
+
+
+@pytest.mark.parametrize("seed", [5, 8])
+def test_zero_risk_areas_keep_the_tree_acyclic(seed):
+    risk = zero_patch_map(seed)
+    free = np.argwhere(np.isfinite(risk))
+    i, j = free[len(free) * 7 // 10]
+    goal = ((j + 0.5) * 5.0, (i + 0.5) * 5.0)
+    for eps in (0.0, 1e-12):
+        params = RiskRRTXParams(epsilon_casualties=eps)
+        t = RiskRRTX(risk, GEO, goal, SPEED, np.random.default_rng(seed), params)
+        for _ in range(3):
+            t.offline(1000)
+            assert_rrtx_invariants(t)
+        if eps == 0.0:
+            ref = tree_dijkstra(t)
+            fin = np.isfinite(ref)
+            np.testing.assert_allclose(t.node_costs_casualties()[fin], ref[fin], rtol=1e-9, atol=1e-18)
+        start = tuple(float(c) for c in t.nodes_xy_m()[np.isfinite(t.node_costs_casualties())][-1])
+        new = zero_patch_map(seed + 100)
+        new[int(goal[1] // 5), int(goal[0] // 5)] = 0.0
+        new[int(start[1] // 5), int(start[0] // 5)] = 0.0
+        q = t.online(start, new)
+        assert_rrtx_invariants(t)
+        if math.isfinite(q.cost_casualties):
+            assert q.cost_casualties == pytest.approx(t.path_cost_casualties(q), rel=1e-9, abs=1e-18)
+
+
+def test_negative_risk_is_refused(base_map):
+    bad = base_map.copy()
+    bad[5, 5] = -1.0  # the contract grid's "forbidden" marker, not converted to inf
+    with pytest.raises(ValueError, match="negative"):
+        RiskRRTX(bad, GEO, GOAL, SPEED, np.random.default_rng(0))
+    t = RiskRRTX(base_map, GEO, GOAL, SPEED, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="negative"):
+        t.online(START, bad)
