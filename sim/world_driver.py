@@ -146,6 +146,8 @@ class WorldDriver:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        with self._lock:
+            self.world.base.command(0.0, 0.0)
 
     # ---------------------------------------------------------------- sensors
     def latest_scan(self) -> ScanReading:
