@@ -91,13 +91,11 @@ def test_recovery_runs_the_four_behaviours_in_order_with_their_timings_then_bloc
     assert [b for b, _ in starts] == [b.value for b in SEQUENCE]
     assert actions == [RecoveryAction.CLEAR_OUTSIDE, RecoveryAction.CLEAR_ALL]
     rot = math.ceil(2 * math.pi / (0.5 * 0.2)) * 0.2  # a full turn in 0.2 s steps at 0.5 rad/s
-    t1 = 2.0
-    t2 = t1 + 1.0
-    t3 = t2 + rot + 1.0
-    t4 = t3 + 1.0
-    expected = [t1, t2, t3, t4]
-    for (_, got), want in zip(starts, expected, strict=True):
-        assert got == pytest.approx(want, abs=0.41)  # two 0.2 s cycles of slack (detection, float steps)
+    times = [t for _, t in starts]
+    assert times[0] == pytest.approx(2.0, abs=0.21)  # patience
+    gaps = np.diff(times)
+    # settle after a clear; a full turn then settle; settle (each within two 0.2 s cycles: float steps)
+    assert gaps == pytest.approx([1.0, rot + 1.0, 1.0], abs=0.41)
     assert rec.blocked and rec.active is None
     assert rec.update(False, 61.0, (5.0, 0.0, 0.0)) is RecoveryAction.NONE and rec.blocked  # until reset
     rec.reset()
