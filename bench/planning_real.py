@@ -118,28 +118,8 @@ def _dynamic_job(risk: np.ndarray, new: np.ndarray, cell: float, start: np.ndarr
     return t_off, n_off, pd.cost_casualties, time.perf_counter() - t0, d.n_nodes, qd.cost_casualties
 
 
-def run_dynamic(timeout_s: float, *args: object) -> tuple[float, int, float, float, int, float] | str:
-    """dynamic RRT* in a spawn process with a time limit (it stalls or dies on these maps: see the report);
-    a string says what went wrong."""
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    ex = cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
-    fut = ex.submit(_dynamic_job, *args)
-    try:
-        return fut.result(timeout=timeout_s)
-    except cf.TimeoutError:
-        for p in list(getattr(ex, "_processes", {}).values()):
-            p.kill()
-        return f"no result within {timeout_s:.0f} s (stalled)"
-    except cf.process.BrokenProcessPool:
-        return "the process died (crash in the compiled kernel)"
-    finally:
-        ex.shutdown(wait=False, cancel_futures=True)
-
-
 def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, nodes: int, seeds: int,
-              ompl: bool, dynamic_timeout_s: float) -> None:
+              ompl: bool) -> None:
     print(f"\n== Table 4.6 on the real map: RRT* (OMPL), dynamic RRT*, riskRRT^X; {nodes} tree nodes, "
           f"range 30 m, cost = integral of R dt [expected casualties] ==")
     risk = to_rrt_frame(base)
@@ -157,6 +137,9 @@ def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, n
     warm.offline(200)
     warm.plan_from(start)
     warm.online(start, risk)
+    warm_d = DynamicRRTStar(risk, geo, goal, rrt_bench.SPEED, np.random.default_rng(0))  # load numba caches
+    warm_d.offline(200)
+    warm_d.online(start, risk)
     summary = []
     for scn, new_c in scenarios.items():
         new = to_rrt_frame(new_c)
@@ -180,12 +163,9 @@ def bench_rrt(base: np.ndarray, scenarios: dict[int, np.ndarray], cell: float, n
                     if r is not None:
                         rrt_bench.row(scn, "RRT* (OMPL)", phase, r.n_vertices, r.solve_time_s,
                                       r.cost_risk_m / (rrt_bench.SPEED * 3600) if r.exact else float("inf"))
-            dyn = run_dynamic(dynamic_timeout_s, risk, new, cell, start, goal, samples, seed)
-            if isinstance(dyn, str):
-                print(f"{scn:>3} {'dynamic RRT*':<14} {dyn}")
-            else:
-                rrt_bench.row(scn, "dynamic RRT*", "offline", dyn[1], dyn[0], dyn[2])
-                rrt_bench.row(scn, "dynamic RRT*", "online", dyn[4], dyn[3], dyn[5])
+            dyn = _dynamic_job(risk, new, cell, start, goal, samples, seed)  # in-process again
+            rrt_bench.row(scn, "dynamic RRT*", "offline", dyn[1], dyn[0], dyn[2])
+            rrt_bench.row(scn, "dynamic RRT*", "online", dyn[4], dyn[3], dyn[5])
             rrt_bench.row(scn, "riskRRT^X", "offline", x.n_nodes, t_off, px.cost_casualties)
             t0 = time.perf_counter()
             qx = x.online(start, new)
@@ -220,7 +200,6 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2019)
     ap.add_argument("--nodes", type=int, default=None, help="RRT nodes (default 10000, 4000 with --quick)")
     ap.add_argument("--no-ompl", action="store_true")
-    ap.add_argument("--dynamic-timeout", type=float, default=120.0, help="s allowed to dynamic RRT* per run")
     ap.add_argument("--only", choices=("k", "algos", "borderland", "rrt"), default=None)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -243,7 +222,7 @@ def main() -> None:
         scen = scenarios_for(hel[0], "helsinki", hel[1], 18.0)
         for k, v in scen.items():
             describe(v, f"scenario {k}")
-        bench_rrt(hel[0], scen, hel[1], nodes, 1, not args.no_ompl, args.dynamic_timeout)
+        bench_rrt(hel[0], scen, hel[1], nodes, 1, not args.no_ompl)
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
 
 
