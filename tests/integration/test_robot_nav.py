@@ -137,6 +137,17 @@ def clear_of(path_xy, person) -> bool:
     return LineString(path_xy).distance(Point(person)) >= R_ROBOT + R_PERSON - 0.02
 
 
+def cuts_goal_off(space, robot, goal, person) -> bool:
+    """True if a person (disc R_PERSON) at ``person`` disconnects the goal from the robot for a robot of
+    radius R_ROBOT: the free cells of the static space with the person added (same inflation as the path
+    check below) hold robot and goal in different connected regions."""
+    sp = space.with_obstacles(np.zeros((0, 2)), np.array([person]), R_PERSON)
+    lab, _ = label(sp.blocked == 0)
+    gx, gy = sp.to_grid_cells(np.array([robot, goal]))
+    a, b = lab[int(gy[0]), int(gx[0])], lab[int(gy[1]), int(gx[1])]
+    return a == 0 or a != b
+
+
 @pytest.fixture(scope="module")
 def office(shared_data):
     grid = load_map(shared_data / "maps", MAP_ID)
@@ -258,7 +269,11 @@ def test_goal_reaches_the_robot_and_stays_valid_while_a_person_crosses_then_stop
         _, cur = nav.latest()
         cur_xy = np.array(cur.waypoints_xy_m)
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(cur_xy, axis=0).T))])
-        person = tuple(cur_xy[int(np.searchsorted(s, min(2.0 + 0.4 * k, s[-1] - 1.0)))])
+        i = int(np.searchsorted(s, min(2.0 + 0.4 * k, s[-1] - 1.0)))
+        # a person standing in a door cuts the goal off (no full path can exist): step further along
+        while i < len(cur_xy) - 1 and cuts_goal_off(space, cur_xy[0], goal, cur_xy[i]):
+            i += 1
+        person = tuple(cur_xy[i])
         assert not clear_of(cur_xy, person)
         t_jump = time.monotonic()
         nav.people = [person]
