@@ -16,11 +16,12 @@ All share the on-board velocity manager (safety stop 0.1 m ahead) and the recove
 
 Metrics (CrowdNav / HuNavSim): success, collision and timeout rates; time to goal and path length ratio
 (successful episodes); minimum distance to people (surface to surface); danger frequency (share of time
-closer than 0.2 m); time stopped; freezing (share of episodes with a stop > 2 s while a path exists);
+closer than 0.2 m); time stopped; freezing (share of episodes with a stop > 2 s while the planner's latest
+path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
-Usage: ``python bench/crowd.py [--seeds 2] [--scenarios a,b] [--planners ours,vfh] [--markdown]``.
-The default (2 seeds, everything) takes about 10 minutes on the shared 2-core machine.
+Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--markdown]``.
+The default (3 seeds, everything) takes about 8 minutes on the shared 2-core machine.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ from sim.world_driver import REPLAY_SCENES  # noqa: E402
 DATA = REPO.parent / "shared" / "data" / "pedestrians"
 R_ROBOT = 0.25
 PLAN_EVERY = 4  # world steps (0.1 s) per global-planner loop: 2.5 Hz
+CIRCLE_TIME_S = 45.0  # CrowdNav's 25 s is for a 1 m/s robot; at 0.4 m/s the 8 m take 20 s: allow 2.25x
 PLANNERS = ("ours", "scratch", "vfh", "straight")
 SCENARIOS = (
     "circle_invisible_5", "circle_invisible_10", "circle_invisible_20",
@@ -105,7 +107,7 @@ def scene(name: str, seed: int) -> Scene:
         shift = np.array([half, half])
         people = SocialForceCrowd(starts + shift, goals + shift, grid=grid, rng=rng,
                                   sees_robot=kind == "social")
-        return Scene(grid, np.array([0.0, -4.0]) + shift, np.array([0.0, 4.0]) + shift, people, 30.0)
+        return Scene(grid, np.array([0.0, -4.0]) + shift, np.array([0.0, 4.0]) + shift, people, CIRCLE_TIME_S)
     scene_name = name.removeprefix("replay_")
     tracks = _TRACKS.get(scene_name)
     if tracks is None:
@@ -200,7 +202,7 @@ def table(name: str, rows: dict[str, dict[str, float]], n_seeds: int) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--planners", default=",".join(PLANNERS))

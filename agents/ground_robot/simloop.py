@@ -130,7 +130,9 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
     start = np.array([obs.true_pose.x_m, obs.true_pose.y_m])
     if fixed_path_xy_m is not None:
         navigator.set_path(fixed_path_xy_m, "fixed")
+        path_known = True
     recovery = Recovery(config.recovery)
+    path_known = False  # whether the planner's latest path reaches the goal (stops then count as freezing)
     cmd = (0.0, 0.0)
     poses = [obs.true_pose.as_array()]
     speeds: list[float] = []
@@ -141,7 +143,6 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
     collisions = walls = 0
     outcome = "timeout"
     n_steps = round(config.max_time_s / world.dt_s)
-    path_known = False
     recoveries: list[str] = []
     nav_state = NavState.IDLE
     for k in range(n_steps):
@@ -157,7 +158,7 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
                 if len(path) >= 2:
                     final = math.hypot(*(path[-1] - goal)) <= config.goal_tolerance_m
                     navigator.set_path(path, "episode", final=final)
-                path_known = len(path) >= 2 or path_known
+                path_known = len(path) >= 2 and math.hypot(*(path[-1] - goal)) <= config.goal_tolerance_m
             step = navigator.step(pose, obs.velocity, ppl_xy, ppl_v)
             nav_state = step.state
             act = recovery.update(step.state is NavState.BLOCKED, obs.time_s, pose)
@@ -189,7 +190,7 @@ def run_episode(world: RobotWorld, planner: GlobalPlanner | None, navigator: Pat
             walls += int(obs.collided_wall)
         if abs(obs.velocity[0]) < config.stopped_below_mps and abs(obs.velocity[1]) < 0.05:
             stopped_total += world.dt_s
-            if path_known and nav_state is not NavState.GOAL_REACHED:
+            if path_known and nav_state is not NavState.GOAL_REACHED:  # a complete path exists: freezing
                 stopped_run += world.dt_s
                 longest = max(longest, stopped_run)
         else:
