@@ -20,7 +20,7 @@ closer than 0.2 m); time stopped; freezing (share of episodes with a stop > 2 s 
 path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
-Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--markdown]``.
+Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh]``.
 The default (3 seeds, everything) takes about 8 minutes on the shared 2-core machine.
 """
 

@@ -251,7 +251,8 @@ class PathNavigator:
         if prm.planner is LocalPlannerKind.PFMPEPC and prm.costmap is not None:
             costmap = self._costmap(pose, pts, prm.costmap)
             pts = np.zeros((0, 2))
-        problem = LocalPlanProblem(tuple(float(x) for x in pose), (float(velocity[0]), float(velocity[1])),
+        pose3 = (float(pose[0]), float(pose[1]), float(pose[2]))
+        problem = LocalPlanProblem(pose3, (float(velocity[0]), float(velocity[1])),
                                    goal, pts, people_xy_m=ppl, people_radius_m=prm.person_radius_m,
                                    costmap=costmap)
         if prm.planner is LocalPlannerKind.FOLLOWER:
