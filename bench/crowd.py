@@ -30,7 +30,7 @@ import argparse
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -138,6 +138,9 @@ def scene(name: str, seed: int) -> Scene:
     return Scene(grid, tf.apply(start[None])[0], tf.apply(goal[None])[0], people, 40.0)
 
 
+NAV = NavigationParams()
+
+
 def run(name: str, planner_name: str, seed: int) -> EpisodeResult:
     """One episode."""
     sc = scene(name, seed)
@@ -158,7 +161,7 @@ def run(name: str, planner_name: str, seed: int) -> EpisodeResult:
         planner, kind = StraightLine(sc.goal), LocalPlannerKind.FOLLOWER
     else:
         raise ValueError(planner_name)
-    nav = PathNavigator(NavigationParams(planner=kind, robot_radius_m=R_ROBOT), rng)
+    nav = PathNavigator(replace(NAV, planner=kind, robot_radius_m=R_ROBOT), rng)
     cfg = EpisodeConfig(goal_xy_m=(float(sc.goal[0]), float(sc.goal[1])), max_time_s=sc.max_time_s,
                         plan_every=PLAN_EVERY, stop_on_collision=True, people_from_scan_range_m=5.5)
     return run_episode(world, planner, nav, cfg)
@@ -201,12 +204,17 @@ def table(name: str, rows: dict[str, dict[str, float]], n_seeds: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    global NAV
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--planners", default=",".join(PLANNERS))
+    ap.add_argument("--lookahead", type=float, default=NAV.lookahead_m, help="local goal distance (m)")
+    ap.add_argument("--lambda-obstacle", type=float, default=NAV.pfmpepc.lambda_obstacle)
     args = ap.parse_args(argv)
+    NAV = replace(NAV, lookahead_m=args.lookahead,
+                  pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle))
     scenarios = [s for s in args.scenarios.split(",") if s]
     planners = [p for p in args.planners.split(",") if p]
     t_all = time.perf_counter()
