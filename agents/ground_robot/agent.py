@@ -340,13 +340,24 @@ class RobotAgent:
                     source = VelocitySource.IDLE
             elif source is VelocitySource.LOCAL_PLANNER and self._waypoints:
                 gx, gy = self._waypoints[0]
-                v, w, arrived = follow(reading.x_m, reading.y_m, reading.theta_rad, gx, gy, self.follower)
+                if self.navigator is not None and self.sensors is not None:
+                    # goto / patrol with sensors: the local planner drives the segment to the waypoint
+                    key = f"waypoint:{gx:.3f},{gy:.3f}"
+                    if self.navigator.path_id != key:
+                        self.navigator.set_path(np.array([[reading.x_m, reading.y_m], [gx, gy]]), key)
+                        self.recovery.reset()
+                    v, w = self._navigate(pose, reading, scan, now, nav_tick)
+                    arrived = self.navigator.reached
+                else:
+                    v, w, arrived = follow(reading.x_m, reading.y_m, reading.theta_rad, gx, gy, self.follower)
                 if arrived:
                     done = self._waypoints.pop(0)
                     if self._loop_waypoints:
                         self._waypoints.append(done)
                     elif not self._waypoints:
                         source = self._source = VelocitySource.IDLE
+                    if self.navigator is not None:
+                        self.navigator.clear_path()
             elif source is VelocitySource.LOCAL_PLANNER:
                 source = self._source = VelocitySource.IDLE
         nearest = None
@@ -411,7 +422,9 @@ class RobotAgent:
                 "recovering" if self.recovery.active is not None else
                 (step.state.value if step is not None else "following"))
         elif self._waypoints and d.source is VelocitySource.LOCAL_PLANNER:
-            planner, state = "follower", "following"
+            planner = (self.navigator.params.planner.value
+                       if self.navigator is not None and self.sensors is not None else "follower")
+            state = "blocked" if self.recovery.blocked else "following"
         else:
             planner = "idle"
             state = "goal_reached" if (self.navigator is not None and self.navigator.reached) else "idle"

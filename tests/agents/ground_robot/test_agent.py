@@ -150,3 +150,17 @@ def test_dock_command_backs_into_the_dock_pose() -> None:
     assert bad.result is CommandResult.INVALID
     none = Rig().agent.handle_command(CommandRequest(name="dock", params={}, issued_unix_s=0.0))
     assert none.result is CommandResult.INVALID and "dock pose" in none.message
+
+
+def test_patrol_with_sensors_uses_the_local_planner_around_an_obstacle() -> None:
+    rig = Rig(obstacles=[(4.0, 1.7, 4.4, 2.3)])  # a pillar on the straight line between the waypoints
+    patrol = {"waypoints": [[7.0, 2.0], [1.0, 2.0]]}
+    ack = rig.agent.handle_command(CommandRequest(name="patrol", params=patrol, issued_unix_s=0.0))
+    assert ack.result is CommandResult.ACCEPTED
+    rig.run(1.0)
+    assert rig.agent.control_state().planner == "pfmpepc"
+    reached = rig.run(60.0, until=lambda d: rig.pose().x_m > 6.8)
+    assert rig.pose().x_m > 6.8 and reached.source is VelocitySource.LOCAL_PLANNER
+    assert rig.driver.collisions == 0
+    rig.run(40.0, until=lambda d: rig.pose().x_m < 1.2)
+    assert rig.pose().x_m < 1.2 and rig.driver.collisions == 0  # and back: the patrol loops
