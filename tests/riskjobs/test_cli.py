@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import rasterio
@@ -39,7 +40,7 @@ def test_cli_writes_the_same_map_as_the_service(tmp_path, shared_data):
     meta = json.loads((out / "meta.json").read_text())
     # the service's request for the same inputs, with the named dataset instead of the path
     body = meta["inputs"]
-    assert body["sources"]["population"]["path"] == str(census)
+    assert Path(body["sources"]["population"]["path"]).resolve() == census.resolve()
     body["sources"]["population"] = {"kind": "census", "dataset": "milan_istat2021"}
     ref = compute_map(validate_request(body), shared_data)
     with rasterio.open(out / "raster.tif") as ds:
