@@ -20,9 +20,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from cloudnav.demo_robots import OFFICE_ERRANDS  # the demo robots' start poses and errands
+
 DEMO_HOME = (60.16885, 24.94100, 15.0)  # central Helsinki (Esplanadi), WGS84 + metres AMSL
 DEMO_ROBOT_ANCHOR = (60.16920, 24.94030)
-DEMO_PATROL = [(0.0, 0.0), (8.0, 0.0), (8.0, 6.0), (0.0, 6.0)]
 
 
 class CliError(Exception):
@@ -382,7 +383,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                 # the real G4S office map (STRANDS), free start poses in its corridor, a few walking people
                 office = Path(__file__).resolve().parents[1].parent / "shared/data/maps/g4s_office"
                 office = office / "g4s_y2.yaml"
-                rx, ry = [(-1.1, 7.3), (4.3, 4.6), (7.4, 7.3)][j % 3]
+                rx, ry = OFFICE_ERRANDS[j % len(OFFICE_ERRANDS)]
                 sup.start(
                     ProcessSpec(
                         f"agent-{rid}",
@@ -406,6 +407,10 @@ def cmd_up(args: argparse.Namespace) -> int:
                         env,
                     )
                 )
+            if args.robots:
+                from cloudnav.demo_robots import start_errands_in_background
+
+                start_errands_in_background(base_url, token, [f"robot-{j + 1}" for j in range(args.robots)])
         print(
             f"\nCloudNav is up.\n  dashboard: {base_url}/dashboard/#token={token}\n"
             f"  API docs:  {base_url}/docs\n"

@@ -159,6 +159,7 @@ class RobotCommand(enum.StrEnum):
     VELOCITY = "velocity"  # params: v_mps, w_radps, duration_s (teleoperation, with a dead-man time)
     GOTO = "goto"  # params: x_m, y_m (a pose goal in the map frame)
     PATROL = "patrol"  # params: waypoints [[x_m, y_m], ...]
+    DOCK = "dock"  # params: x_m, y_m, theta_rad (the dock pose; optional when the agent was given one)
 
 
 class CommandRequest(Payload):

@@ -74,7 +74,7 @@ class MapAnchor:
         return lat, lon
 
 
-DOCK_COMMAND = "dock"  # not (yet) in protocol.RobotCommand: params x_m, y_m, theta_rad (optional)
+DOCK_COMMAND = RobotCommand.DOCK.value  # params x_m, y_m, theta_rad (optional)
 
 
 class Sensors(Protocol):
@@ -236,8 +236,7 @@ class RobotAgent:
         except ValueError:
             return ack(
                 CommandResult.UNSUPPORTED,
-                f"unknown command {request.name!r}; known: "
-                f"{[c.value for c in RobotCommand] + [DOCK_COMMAND]}",
+                f"unknown command {request.name!r}; known: {[c.value for c in RobotCommand]}",
             )
         p = request.params
         try:
