@@ -427,14 +427,27 @@ class PlanResult:
 
     def raise_for_status(self) -> PlanResult:
         """Return self on success, else raise the typed exception of the status."""
-        if self.status is PlanStatus.SUCCESS:
-            return self
-        exc = self.extras.get("exception")
-        if isinstance(exc, NavigationError):
-            raise exc
-        if self.status is PlanStatus.TIMEOUT:
-            raise PlannerTimedOut(float(self.params.get("deadline_s") or 0.0), self.solve_time_s)
-        raise NoPathFound(self.message or self.status.value)
+        raise_for_status(self.status, self.extras, self.params, self.solve_time_s, self.message)
+        return self
+
+
+def raise_for_status(
+    status: PlanStatus,
+    extras: Mapping[str, Any],
+    params: Mapping[str, Any],
+    solve_time_s: float,
+    message: str,
+) -> None:
+    """Raise the typed exception a failed result stands for (the one it carries, else by its status);
+    nothing on success. Shared by every result type of the planning contract."""
+    if status is PlanStatus.SUCCESS:
+        return
+    exc = extras.get("exception")
+    if isinstance(exc, NavigationError):
+        raise exc
+    if status is PlanStatus.TIMEOUT:
+        raise PlannerTimedOut(float(params.get("deadline_s") or 0.0), solve_time_s)
+    raise NoPathFound(message or status.value)
 
 
 def success_result(

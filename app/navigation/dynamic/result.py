@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.navigation.contract import ParamValue
+from app.navigation.contract import ParamValue, raise_for_status
 from app.navigation.dynamic.occupancy import SearchSpace
-from app.navigation.exceptions import NavigationError, NoPathFound, PlannerTimedOut, PlanStatus
+from app.navigation.exceptions import NavigationError, PlanStatus
 
 __all__ = ["GroundPlanResult", "ground_failure", "ground_success", "path_length_m"]
 
@@ -78,14 +78,8 @@ class GroundPlanResult:
 
     def raise_for_status(self) -> GroundPlanResult:
         """Return self on success, else raise the typed exception of the status."""
-        if self.status is PlanStatus.SUCCESS:
-            return self
-        exc = self.extras.get("exception")
-        if isinstance(exc, NavigationError):
-            raise exc
-        if self.status is PlanStatus.TIMEOUT:
-            raise PlannerTimedOut(float(self.params.get("deadline_s") or 0.0), self.solve_time_s)
-        raise NoPathFound(self.message or self.status.value)
+        raise_for_status(self.status, self.extras, self.params, self.solve_time_s, self.message)
+        return self
 
 
 def ground_success(space: SearchSpace, path_xy_m: NDArray[Any], *, planner: str,
