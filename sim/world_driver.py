@@ -25,12 +25,20 @@ from scipy.ndimage import distance_transform_edt, label
 
 from sim.robot.base import DiffDriveBase, DiffDriveLimits, Pose2D
 from sim.robot.lidar import LaserScan, Lidar, LidarConfig
-from sim.robot.maps import OccupancyGrid, load_map
+from sim.robot.maps import CellClass, OccupancyGrid, load_map
 from sim.robot.people import PedestrianReplay, PeopleState, RigidTransform2D, load_pedestrians
 from sim.robot.social_force import SocialForceCrowd
 from sim.robot.world import RobotObservation, RobotWorld
 
-__all__ = ["REPLAY_SCENES", "ScanReading", "SimReading", "WorldDriver", "build_world", "free_cells_xy"]
+__all__ = [
+    "REPLAY_SCENES",
+    "ScanReading",
+    "SimReading",
+    "WanderingCrowd",
+    "WorldDriver",
+    "build_world",
+    "free_cells_xy",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -193,13 +201,72 @@ def free_cells_xy(grid: OccupancyGrid, clearance_m: float, component_of: tuple[f
     return np.stack([np.asarray(x, float), np.asarray(y, float)], axis=1)
 
 
+class WanderingCrowd(SocialForceCrowd):
+    """Social-force people who walk on from place to place for as long as the simulation runs (people who
+    stood on their goals for ever would end up parked in doorways).
+
+    Social-force pedestrians walk straight at their goal (they plan no route), so each new goal is a free
+    place in plain sight — every point of the straight line to it free — within ``reach_m``; a person who has
+    not come closer to the goal for ``stuck_s`` is given another one.
+    """
+
+    def __init__(self, positions_m: np.ndarray, goals_m: np.ndarray, places_m: np.ndarray, *,
+                 grid: OccupancyGrid, rng: np.random.Generator, sees_robot: bool = True,
+                 reach_m: float = 8.0, stuck_s: float = 8.0) -> None:
+        super().__init__(positions_m, goals_m, grid=grid, rng=rng, sees_robot=sees_robot)
+        self._grid = grid
+        self._places = np.asarray(places_m, dtype=float)
+        self._rng = rng
+        self._reach_m = reach_m
+        self._stuck_s = stuck_s
+        n = len(self._places)
+        self.goals_reached = np.zeros(len(positions_m), dtype=int)
+        self._best = np.full(len(positions_m), np.inf)
+        self._since = np.zeros(len(positions_m))
+        goals = self.goals.copy()
+        for i in range(len(goals)):
+            goals[i] = self._pick(self.pos[i]) if n else goals[i]
+        self.set_goals(goals)
+
+    def _in_sight(self, a: np.ndarray, b: np.ndarray) -> bool:
+        k = max(2, int(np.hypot(*(b - a)) / 0.1) + 1)
+        line = a + np.linspace(0.0, 1.0, k)[:, None] * (b - a)
+        return bool(np.all(self._grid.classify(line[:, 0], line[:, 1]) == CellClass.FREE))
+
+    def _pick(self, at: np.ndarray) -> np.ndarray:
+        near = self._places[np.hypot(*(self._places - at).T) < self._reach_m]
+        for _ in range(40):
+            cand = near[self._rng.integers(len(near))] if len(near) else at
+            if np.hypot(*(cand - at)) > 1.0 and self._in_sight(at, cand):
+                return np.asarray(cand, dtype=float)
+        return np.asarray(at, dtype=float)
+
+    def step(self, dt_s: float, robot_xy: np.ndarray | None = None, robot_vel: np.ndarray | None = None,
+             robot_radius_m: float = 0.3) -> None:
+        super().step(dt_s, robot_xy, robot_vel, robot_radius_m)
+        dist = np.hypot(*(self.goals - self.pos).T)
+        better = dist < self._best - 0.05
+        self._best = np.where(better, dist, self._best)
+        self._since = np.where(better, 0.0, self._since + dt_s)
+        renew = np.flatnonzero(self.arrived | (self._since > self._stuck_s))
+        if len(renew):
+            goals = self.goals.copy()
+            for i in renew:
+                goals[i] = self._pick(self.pos[i])
+            self.goals_reached[renew[self.arrived[renew]]] += 1
+            self._best[renew] = np.inf
+            self._since[renew] = 0.0
+            self.set_goals(goals)
+
+
 def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: int = 0,
                 data_dir: str | Path | None = None, robot_radius_m: float = 0.25,
                 lidar: LidarConfig = LidarConfig(range_max_m=5.5), dt_s: float = 0.1) -> RobotWorld:
     """The world of ``cloudnav agent robot --sim --map ... --people ...``.
 
-    ``people``: ``none``; ``social:<n>`` n social-force people between random free places at least 1.5 m
-    from the robot; ``replay:<scene>`` a scene of :data:`REPLAY_SCENES` whose data centre is placed on
+    ``people``: ``none``; ``social:<n>`` n social-force people starting at least 1.5 m from the robot and
+    walking from one random free place to the next (:class:`WanderingCrowd`); ``replay:<scene>`` a scene
+    of :data:`REPLAY_SCENES` whose data centre is placed on
     the robot's free region centre (``data_dir`` is the shared pedestrians folder).
     """
     grid = load_map(map_yaml)
@@ -216,7 +283,7 @@ def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: 
             raise ValueError("no free place for people away from the robot")
         starts = far[rng.choice(len(far), size=n)]
         goals = free[rng.choice(len(free), size=n)]
-        crowd = SocialForceCrowd(starts, goals, grid=grid, rng=rng, sees_robot=True)
+        crowd = WanderingCrowd(starts, goals, free, grid=grid, rng=rng, sees_robot=True)
     elif kind == "replay":
         if arg not in REPLAY_SCENES:
             raise ValueError(f"unknown replay scene {arg!r}; known: {sorted(REPLAY_SCENES)}")

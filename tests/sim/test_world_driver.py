@@ -19,8 +19,9 @@ from sim.robot import (
     grid_from_rectangles,
 )
 from sim.robot.lidar import cast_rays_grid_reference
+from sim.robot.maps import CellClass
 from sim.robot.world import disc_hits_cells
-from sim.world_driver import WorldDriver, build_world, free_cells_xy
+from sim.world_driver import WanderingCrowd, WorldDriver, build_world, free_cells_xy
 
 
 def _world(people=None) -> RobotWorld:
@@ -92,3 +93,16 @@ def test_build_world_from_the_real_office_map(shared_data: Path) -> None:
             build_world(yaml, Pose2D(-2.5, 6.8, 0.0), bad, data_dir=shared_data / "pedestrians")
     free = free_cells_xy(w.grid, 0.5, (-2.5, 6.8))
     assert len(free) > 100 and not any(disc_hits_cells(w.grid, x, y, 0.45) for x, y in free[::50])
+
+
+def test_social_people_keep_walking_from_place_to_place(shared_data: Path) -> None:
+    """In the agent's world people do not park on their goals (they would block doors for ever)."""
+    yaml = shared_data / "maps" / "g4s_office" / "g4s_y2.yaml"
+    w = build_world(yaml, Pose2D(-2.5, 6.8, 0.0), "social:4", seed=3)
+    crowd = w.people
+    assert isinstance(crowd, WanderingCrowd)
+    for _ in range(1800):  # 180 s of simulated time, robot standing still
+        w.step(0.0, 0.0)
+    assert (crowd.goals_reached >= 2).all(), crowd.goals_reached
+    # every goal handed out is a free place of the map
+    assert (w.grid.classify(crowd.goals[:, 0], crowd.goals[:, 1]) == CellClass.FREE).all(), crowd.goals
