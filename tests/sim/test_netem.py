@@ -14,10 +14,10 @@ def echo_server():
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen()
+    srv.settimeout(0.2)
     stop = threading.Event()
 
     def serve():
-        srv.settimeout(0.2)
         while not stop.is_set():
             try:
                 conn, _ = srv.accept()
@@ -27,12 +27,17 @@ def echo_server():
 
     def _echo(conn):
         with conn:
-            while data := conn.recv(4096):
-                conn.sendall(data)
+            try:
+                while data := conn.recv(4096):
+                    conn.sendall(data)
+            except OSError:  # the proxy reset the connection (test_reset_drops_connections)
+                pass
 
-    threading.Thread(target=serve, daemon=True).start()
+    server = threading.Thread(target=serve, daemon=True)
+    server.start()
     yield srv.getsockname()[1]
     stop.set()
+    server.join(timeout=2)  # the accept loop ends before its socket is closed
     srv.close()
 
 
