@@ -1,7 +1,7 @@
 """QGroundControl ``.plan`` export and import (the format MAVSDK's
 ``MissionRaw.import_qgroundcontrol_mission`` reads), plus the Mission Planner ``QGC WPL 110`` text format.
 
-Export: take-off at the first waypoint, one ``MAV_CMD_NAV_WAYPOINT`` per path waypoint at the mission
+Export: take-off at the first waypoint, one ``MAV_CMD_NAV_WAYPOINT`` per later path waypoint at the mission
 altitude (``MAV_FRAME_GLOBAL_RELATIVE_ALT``: metres above the take-off point), land at the last one.
 
 Import follows MAVSDK's rules (``cpp/src/mavsdk/plugins/mission_raw/mission_import.cpp``), so that a file
@@ -17,7 +17,7 @@ MAVSDK rejects is rejected here with :class:`QgcPlanError`:
 
 >>> plan = export_plan([(45.0, 7.0), (45.001, 7.001)], altitude_m=30.0)
 >>> [(i.command, i.z) for i in import_plan(plan)]
-[(22, 30.0), (16, 30.0), (16, 30.0), (21, 0.0)]
+[(22, 30.0), (16, 30.0), (21, 0.0)]
 """
 
 from __future__ import annotations
