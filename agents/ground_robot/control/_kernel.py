@@ -66,7 +66,7 @@ def predict_kernel(  # type: ignore[no-untyped-def]
     people, people_r, cm_r, cm_decay, cm_infl,
     gamma, kk, hh, vmax, vmin, wmax, amax, dwmax, dt,
     a1, a2, a3, a4, ep_std, inv2s2, n_thresh, coll_cost,
-    terms, command, mean_xyth, coll, parts,
+    terms, command, mean_xyth, coll, first_coll, parts,
 ):
     C = cand.shape[0]
     H = motion.shape[0]
@@ -127,6 +127,7 @@ def predict_kernel(  # type: ignore[no-untyped-def]
         t2 = 0.0
         t3 = 0.0
         cmax = 0.0
+        first = H + 1
         mean_xyth[c, 0, 0] = pose0[0]
         mean_xyth[c, 0, 1] = pose0[1]
         mean_xyth[c, 0, 2] = pose0[2]
@@ -320,6 +321,8 @@ def predict_kernel(  # type: ignore[no-untyped-def]
             t3 += obs / M
             if ncoll / M > cmax:
                 cmax = ncoll / M
+            if first == H + 1 and ncoll / M >= 0.5:
+                first = i + 1
             mean_xyth[c, i + 1, 0] = sx / M
             mean_xyth[c, i + 1, 1] = sy / M
             mean_xyth[c, i + 1, 2] = _wrap(th[0] + ss / M)
@@ -333,3 +336,4 @@ def predict_kernel(  # type: ignore[no-untyped-def]
         terms[c, 2] = t2
         terms[c, 3] = t3
         coll[c] = cmax
+        first_coll[c] = first

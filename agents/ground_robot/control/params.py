@@ -101,6 +101,12 @@ class PFMPEPCParams:
     goal_tolerance_m: float = 0.10
     collision_cost: float = 253.0
     """Costmap value from which a predicted position counts as a collision (inscribed)."""
+    evade_min_s: float | None = 1.0
+    """When every candidate is likely to collide within the horizon (people walking at the robot, whose
+    constant-velocity prediction crosses every trajectory, standing still included), the candidate whose
+    first likely collision comes latest is driven if that is at least this far ahead (ties: lowest J),
+    instead of braking; the next cycle predicts again. None: always brake (blocked). Not in the thesis,
+    which leaves this case to the recovery behaviours."""
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1 or self.n_particles < 1 or self.n_candidates < 2:
@@ -113,6 +119,8 @@ class PFMPEPCParams:
             raise ValueError("acceleration limits must be > 0")
         if self.likelihood_sigma <= 0.0:
             raise ValueError("likelihood_sigma must be > 0")
+        if self.evade_min_s is not None and not self.evade_min_s > 0.0:
+            raise ValueError("evade_min_s must be > 0 or None")
 
     @property
     def dt_s(self) -> float:

@@ -148,12 +148,14 @@ class Prediction:
     """Result of predicting C candidates: ``cost`` (C,) of (8.28), ``command`` (C, 2) the first
     control, ``mean_xyth`` (C, H+1, 3) mean state-particle poses, ``collision_prob`` (C,) the
     largest share of particles in collision (cost >= inscribed) over the horizon,
-    ``terms`` (C, 4) the four sums of (8.28) before weighting."""
+    ``first_collision_step`` (C,) the first step (1..H) at which at least half of the particles
+    collide (H + 1: never), ``terms`` (C, 4) the four sums of (8.28) before weighting."""
 
     cost: FloatArray
     command: FloatArray
     mean_xyth: FloatArray
     collision_prob: FloatArray
+    first_collision_step: NDArray[np.int64]
     terms: FloatArray
     particles_xyth: FloatArray | None = None
 
@@ -229,6 +231,7 @@ def _predict_numba(
     command = np.zeros((C, 2))
     mean_xyth = np.zeros((C, H + 1, 3))
     coll = np.zeros(C)
+    first = np.zeros(C, dtype=np.int64)
     parts = np.zeros((C, H + 1, M, 3)) if keep_particles else np.zeros((0, 1, 1, 3))
     mn = params.motion_noise
     cp = field.costmap_params
@@ -246,10 +249,11 @@ def _predict_numba(
         mn.a1_rot_from_rot, mn.a2_rot_from_trans, mn.a3_trans_from_trans, mn.a4_trans_from_rot,
         np.asarray(params.ep_noise_std, dtype=float), 1.0 / (2.0 * params.likelihood_sigma**2),
         params.resample_threshold_fraction * M, params.collision_cost,
-        terms, command, mean_xyth, coll, parts,
+        terms, command, mean_xyth, coll, first, parts,
     )
     cost = terms @ _lambdas(params)  # (8.28)
-    return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll, terms=terms,
+    return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll,
+                      first_collision_step=first, terms=terms,
                       particles_xyth=parts if keep_particles else None)
 
 
@@ -291,6 +295,7 @@ def predict_numpy(
     mean_xyth = np.empty((C, H + 1, 3))
     mean_xyth[:, 0, :] = pose0
     coll = np.zeros(C)
+    first = np.full(C, H + 1, dtype=np.int64)
     command = np.empty((C, 2))
     parts = np.empty((C, H + 1, M, 3)) if keep_particles else None
     if parts is not None:
@@ -346,14 +351,16 @@ def predict_numpy(
         terms[:, 0] += (dxy * dxy).sum(axis=-1).mean(axis=1)
         c_obs = field.cost(X[..., :2], i + 1)
         terms[:, 3] += (c_obs * c_obs).mean(axis=1)
-        coll = np.maximum(coll, (c_obs >= params.collision_cost).mean(axis=1))
+        share = (c_obs >= params.collision_cost).mean(axis=1)
+        coll = np.maximum(coll, share)
+        first = np.where((first == H + 1) & (share >= 0.5), i + 1, first)
         mean_xyth[:, i + 1, :2] = X[..., :2].mean(axis=1)
         mean_xyth[:, i + 1, 2] = wrap_angle(X[:, 0, 2] + wrap_angle(X[..., 2] - X[:, :1, 2]).mean(axis=1))
         if parts is not None:
             parts[:, i + 1] = X
     cost = terms @ _lambdas(params)  # (8.28)
-    return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll, terms=terms,
-                      particles_xyth=parts)
+    return Prediction(cost=cost, command=command, mean_xyth=mean_xyth, collision_prob=coll,
+                      first_collision_step=first, terms=terms, particles_xyth=parts)
 
 
 def _clip_to_bounds(c: FloatArray, params: PFMPEPCParams) -> FloatArray:
@@ -410,6 +417,29 @@ def seed_candidates(problem: LocalPlanProblem, warm_start_pose: Any | None) -> F
     return np.asarray(seeds, dtype=float)
 
 
+def choose_candidate(costs: FloatArray, collision_prob: FloatArray, first_collision_step: NDArray[np.int64],
+                     params: PFMPEPCParams) -> tuple[int, str]:
+    """Index of the equilibrium point to drive and how it was chosen: ``"best"`` (lowest J among the
+    candidates less likely than not to collide), ``"evade"`` (all likely collide: the latest first
+    collision, if at least ``params.evade_min_s`` ahead; ties by J) or ``"blocked"`` (lowest J; brake).
+
+    >>> p = PFMPEPCParams()
+    >>> choose_candidate(np.array([1.0, 2.0]), np.array([0.9, 0.0]), np.array([3, 21]), p)
+    (1, 'best')
+    >>> choose_candidate(np.array([1.0, 2.0, 3.0]), np.array([0.9, 0.6, 0.7]), np.array([3, 9, 9]), p)
+    (1, 'evade')
+    >>> choose_candidate(np.array([1.0, 2.0]), np.array([0.9, 0.6]), np.array([2, 4]), p)  # 0.8 s < 1 s
+    (0, 'blocked')
+    """
+    safe = collision_prob < 0.5
+    if safe.any():
+        return int(np.argmin(np.where(safe, costs, np.inf))), "best"
+    latest = int(first_collision_step.max())
+    if params.evade_min_s is not None and latest * params.dt_s >= params.evade_min_s - 1e-9:
+        return int(np.argmin(np.where(first_collision_step == latest, costs, np.inf))), "evade"
+    return int(np.argmin(costs)), "blocked"
+
+
 def _brake(v: float, w: float, params: PFMPEPCParams) -> tuple[float, float]:
     return limit_acceleration(0.0, 0.0, v, w, params.a_max_mps2, params.dw_max_radps2, params.dt_s)
 
@@ -459,6 +489,7 @@ def pfmpepc_plan(
     pred1 = predict(*args, cand1, field, params, noise, backend=backend)
     order = np.argsort(pred1.cost, kind="stable")
     cands, costs, colls, cmds = cand1, pred1.cost, pred1.collision_prob, pred1.command
+    firsts = pred1.first_collision_step
     out_of_time = time_budget_s is not None and time.perf_counter() - t_start >= time_budget_s
     rounds = 1
     if n2 > 0 and not out_of_time:
@@ -468,8 +499,9 @@ def pfmpepc_plan(
         cands = np.concatenate([cand1, cand2])
         costs = np.concatenate([pred1.cost, pred2.cost])
         colls = np.concatenate([pred1.collision_prob, pred2.collision_prob])
+        firsts = np.concatenate([pred1.first_collision_step, pred2.first_collision_step])
         cmds = np.concatenate([pred1.command, pred2.command])
-    best = int(np.argmin(costs))
+    best, mode = choose_candidate(costs, colls, firsts, params)
     best_pred = predict(*args, cands[best : best + 1], field, params, noise, keep_particles=True,
                         backend=backend)
     parts = best_pred.particles_xyth
@@ -481,7 +513,7 @@ def pfmpepc_plan(
     ep_pose = polar_to_pose(pose0, cands[best])
     status = PlanStatus.OK
     command = (float(cmds[best, 0]), float(cmds[best, 1]))
-    if colls[best] >= 0.5:  # even the best equilibrium point more likely than not collides: brake
+    if mode == "blocked":  # every equilibrium point more likely than not collides soon: brake
         status, command = PlanStatus.BLOCKED, _brake(v0, w0, params)
     return LocalPlanResult(
         status=status,
@@ -494,6 +526,9 @@ def pfmpepc_plan(
         extras={
             "equilibrium_pose_map": tuple(float(x) for x in ep_pose),
             "collision_prob": float(colls[best]),
+            "first_collision_s": float(firsts[best] * params.dt_s) if firsts[best] <= params.horizon_steps
+            else math.inf,
+            "choice": mode,
             "cost_terms": tuple(float(x) for x in best_pred.terms[0]),
             "rounds": rounds,
         },

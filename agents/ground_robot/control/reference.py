@@ -78,12 +78,14 @@ def _obstacle_cost(field: ObstacleField, x: float, y: float, step: int) -> float
 
 @dataclass(frozen=True)
 class ReferencePrediction:
-    """Per candidate: J (8.28), first command, the four unweighted sums, collision share, resamplings."""
+    """Per candidate: J (8.28), first command, the four unweighted sums, collision share, the first step
+    with a likely collision (H + 1: none), resamplings."""
 
     cost: list[float]
     command: list[tuple[float, float]]
     terms: list[tuple[float, float, float, float]]
     collision_prob: list[float]
+    first_collision_step: list[int]
     n_resampled: list[int]
     mean_xy: list[list[tuple[float, float]]]
 
@@ -108,6 +110,7 @@ def reference_predict(
     out_cmd: list[tuple[float, float]] = []
     out_terms: list[tuple[float, float, float, float]] = []
     out_coll: list[float] = []
+    out_first: list[int] = []
     out_res: list[int] = []
     out_mean: list[list[tuple[float, float]]] = []
     for cand in np.asarray(candidates, dtype=float).reshape(-1, 3).tolist():
@@ -119,6 +122,7 @@ def reference_predict(
         vp, wp = float(robot_velocity[0]), float(robot_velocity[1])
         terms = [0.0, 0.0, 0.0, 0.0]
         coll = 0.0
+        first = H + 1
         n_res = 0
         cmd = (0.0, 0.0)
         mean_xy = [(rx0, ry0)]
@@ -209,14 +213,17 @@ def reference_predict(
             terms[0] += pos / M
             terms[3] += obs / M
             coll = max(coll, ncoll / M)
+            if first == H + 1 and ncoll / M >= 0.5:
+                first = i + 1
             mean_xy.append((sx / M, sy / M))
         out_cost.append(sum(lt * t for lt, t in zip(lam, terms, strict=True)))  # (8.28)
         out_cmd.append(cmd)
         out_terms.append((terms[0], terms[1], terms[2], terms[3]))
         out_coll.append(coll)
+        out_first.append(first)
         out_res.append(n_res)
         out_mean.append(mean_xy)
-    return ReferencePrediction(out_cost, out_cmd, out_terms, out_coll, out_res, out_mean)
+    return ReferencePrediction(out_cost, out_cmd, out_terms, out_coll, out_first, out_res, out_mean)
 
 
 def reference_plan(
@@ -262,6 +269,7 @@ def reference_plan(
     cands = seeds + [[lo[j] + (hi[j] - lo[j]) * float(u[j]) for j in range(3)] for u in uni]
     pred = reference_predict(problem.robot_pose, (v0, w0), problem.goal_pose, cands, field, params, noise)
     costs, cmds, colls = list(pred.cost), list(pred.command), list(pred.collision_prob)
+    firsts = list(pred.first_collision_step)
     if n2 > 0:
         order = sorted(range(n1), key=lambda j: costs[j])[:n_elite]
         elite = [cands[j] for j in order]
@@ -276,10 +284,18 @@ def reference_plan(
         costs += pred2.cost
         cmds += pred2.command
         colls += pred2.collision_prob
-    best = min(range(len(costs)), key=lambda j: costs[j])
-    status, command = PlanStatus.OK, cmds[best]
-    if colls[best] >= 0.5:
-        status, command = PlanStatus.BLOCKED, brake()
+        firsts += pred2.first_collision_step
+    everyone = range(len(costs))
+    safe = [j for j in everyone if colls[j] < 0.5]
+    latest = max(firsts)
+    status = PlanStatus.OK
+    if safe:  # the lowest J of the candidates not likely to collide
+        best = min(safe, key=lambda j: costs[j])
+    elif params.evade_min_s is not None and latest * dt >= params.evade_min_s - 1e-9:  # the latest collision
+        best = min((j for j in everyone if firsts[j] == latest), key=lambda j: costs[j])
+    else:
+        best, status = min(everyone, key=lambda j: costs[j]), PlanStatus.BLOCKED
+    command = brake() if status is PlanStatus.BLOCKED else cmds[best]
     bp = reference_predict(problem.robot_pose, (v0, w0), problem.goal_pose, [cands[best]], field, params,
                            noise)
     traj = np.array([[x, y, math.nan] for x, y in bp.mean_xy[0]])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -41,6 +43,7 @@ def test_costs_equal_reference_on_same_draws(backend, sigma):
     np.testing.assert_allclose(got.terms, np.array(ref.terms), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(got.command, np.array(ref.command), atol=1e-12)
     np.testing.assert_allclose(got.collision_prob, ref.collision_prob)
+    np.testing.assert_array_equal(got.first_collision_step, ref.first_collision_step)
     np.testing.assert_allclose(got.mean_xyth[..., :2], np.array(ref.mean_xy), atol=1e-12)
     # the comparison exercised the resampling branch (8.27) and the obstacle term
     assert sum(ref.n_resampled) > 0
@@ -87,3 +90,40 @@ def test_degenerate_candidates_at_rest_equal_reference(backend):
     ref = reference_predict(prob.robot_pose, prob.robot_velocity, prob.goal_pose, cands, field, params, noise)
     np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-9)
     np.testing.assert_allclose(got.command, np.array(ref.command), atol=1e-12)
+
+
+def _head_on():
+    """A person walking straight at the robot at 1.2 m/s, 1.6 m ahead: over the 4 s horizon the
+    constant-velocity prediction crosses every trajectory, standing still included."""
+    params = PFMPEPCParams(n_candidates=60, n_particles=12)
+    t = np.arange(params.horizon_steps + 1) * params.dt_s
+    person = np.stack([1.6 - 1.2 * t, np.zeros_like(t)], axis=1)[None]
+    return params, LocalPlanProblem((0.0, 0.0, 0.0), (0.2, 0.0), (3.0, 0.0, 0.0), people_xy_m=person)
+
+
+def test_everything_collides_later_evades_instead_of_braking():
+    params, prob = _head_on()
+    got = pfmpepc_plan(prob, params, np.random.default_rng(5))
+    assert got.status.value == "ok" and got.extras["choice"] == "evade"
+    assert got.extras["collision_prob"] >= 0.5 and got.extras["first_collision_s"] >= params.evade_min_s
+    # the old rule (always brake when the best point is likely to collide) stands still in front of the person
+    old = pfmpepc_plan(prob, replace(params, evade_min_s=None), np.random.default_rng(5))
+    assert old.status.value == "blocked" and old.command[0] <= 0.2
+    # and the evading trajectory collides later than the braking one
+    assert got.extras["first_collision_s"] > old.extras["first_collision_s"]
+    ref = reference_plan(prob, params, np.random.default_rng(5))
+    assert ref.status == got.status
+    np.testing.assert_allclose(got.command, ref.command, atol=1e-12)
+    np.testing.assert_allclose(got.equilibrium_point, ref.equilibrium_point, atol=1e-12)
+
+
+def test_imminent_collision_everywhere_brakes():
+    params, prob = _head_on()
+    t = np.arange(params.horizon_steps + 1) * params.dt_s
+    person = np.stack([0.7 - 1.2 * t, np.zeros_like(t)], axis=1)[None]  # 0.2 m surface gap, closing fast
+    prob = replace(prob, people_xy_m=person)
+    got = pfmpepc_plan(prob, params, np.random.default_rng(5))
+    assert got.status.value == "blocked" and got.extras["first_collision_s"] < params.evade_min_s
+    ref = reference_plan(prob, params, np.random.default_rng(5))
+    assert ref.status == got.status
+    np.testing.assert_allclose(got.command, ref.command, atol=1e-12)
