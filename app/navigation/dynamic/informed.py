@@ -69,13 +69,30 @@ class _Walk(ob.MotionValidator):  # type: ignore[misc]
         return bool(self._fn(s1[0], s1[1], s2[0], s2[1]))
 
 
+class _Counter:
+    """A termination condition that stops after ``limit`` evaluations (OMPL's RRT* evaluates it once per
+    iteration), counted over every ``solve()`` of one planner."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+        self.limit = 0
+
+    def __call__(self) -> bool:
+        self.calls += 1
+        return self.calls > self.limit
+
+
 def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float, float],
                      goal_xy_m: NDArray[Any] | tuple[float, float], *, time_budget_s: float,
                      max_time_s: float | None = None, range_m: float = 3.0, goal_bias: float = 0.05,
-                     seed: int | None = None, bounds_m: tuple[float, float, float, float] | None = None
-                     ) -> InformedResult:
+                     seed: int | None = None, bounds_m: tuple[float, float, float, float] | None = None,
+                     iterations: int | None = None, max_iterations: int | None = None) -> InformedResult:
     """Plan with ``og.InformedRRTstar``: optimise for ``time_budget_s``; if no exact solution yet, keep
     growing the same tree until one is found or ``max_time_s`` (default = the budget) has passed.
+
+    With ``iterations`` the budget is counted in planner iterations instead (``max_iterations``, default
+    the same, caps the search while no solution exists): the outcome then does not depend on how busy
+    the machine is (repeatable tests and benchmarks), at the price of a solve time that does.
 
     Parameters
     ----------
@@ -91,6 +108,8 @@ def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float,
         Steering range of the tree (``setRange``).
     goal_bias : float
         Probability of sampling the goal.
+    iterations, max_iterations : int, optional
+        Iteration budget and cap replacing the time budget and cap (both > 0).
     seed : int, optional
         ``ou.RNG.setSeed`` (effective at the first solve of a process only; see module docstring).
     bounds_m : (x_min, y_min, x_max, y_max), optional
@@ -116,12 +135,16 @@ def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float,
         raise InvalidParameter("time_budget_s", f"must be > 0, got {time_budget_s}")
     if not range_m > 0.0:
         raise InvalidParameter("range_m", f"must be > 0, got {range_m}")
-    ou.setLogLevel(ou.LOG_ERROR)
+    for name, n in (("iterations", iterations), ("max_iterations", max_iterations)):
+        if n is not None and n < 1:
+            raise InvalidParameter(name, f"must be >= 1, got {n}")
     if seed is not None:
+        ou.setLogLevel(ou.LOG_NONE)  # after the first solve OMPL logs that the seed comes too late
         try:
             ou.RNG.setSeed(int(seed))
         except Exception:  # pragma: no cover - OMPL refuses once its generators exist
             pass
+    ou.setLogLevel(ou.LOG_ERROR)
     x0, y0, x1, y1 = space.free_bounds_m() if bounds_m is None else bounds_m
     s = np.asarray(start_xy_m, dtype=np.float64).reshape(2)
     g = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
@@ -154,11 +177,20 @@ def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float,
     planner.setProblemDefinition(pdef)
     planner.setup()
     t0 = time.perf_counter()
-    planner.solve(ob.timedPlannerTerminationCondition(float(time_budget_s)))
-    cap = time_budget_s if max_time_s is None else max_time_s
-    while not pdef.hasExactSolution() and time.perf_counter() - t0 < cap:
-        left = cap - (time.perf_counter() - t0)
-        planner.solve(ob.timedPlannerTerminationCondition(float(min(left, 0.02))))
+    if iterations is None:
+        planner.solve(ob.timedPlannerTerminationCondition(float(time_budget_s)))
+        cap = time_budget_s if max_time_s is None else max_time_s
+        while not pdef.hasExactSolution() and time.perf_counter() - t0 < cap:
+            left = cap - (time.perf_counter() - t0)
+            planner.solve(ob.timedPlannerTerminationCondition(float(min(left, 0.02))))
+    else:
+        count = _Counter()
+        count.limit = iterations
+        planner.solve(ob.PlannerTerminationCondition(count))
+        cap_n = iterations if max_iterations is None else max(iterations, max_iterations)
+        while not pdef.hasExactSolution() and count.calls < cap_n:
+            count.limit = min(cap_n, count.calls + 200)
+            planner.solve(ob.PlannerTerminationCondition(count))
     solve_s = time.perf_counter() - t0
     pd = ob.PlannerData(si)
     planner.getPlannerData(pd)

@@ -92,6 +92,12 @@ class DynamicPlannerParams:
         Share of the loop period Informed-RRT* optimises a from-scratch path.
     replan_max_time_s : float
         Cap of a from-scratch solve while no solution exists yet.
+    replan_iterations : int, optional
+        Count the from-scratch budget in Informed-RRT* iterations instead of time (the cap is then
+        ``replan_max_iterations``): a loop's outcome no longer depends on how busy the machine is, which
+        closed-loop tests and repeatable benchmarks need. None (default): the time budgets above.
+    replan_max_iterations : int
+        Cap, in iterations, of a from-scratch solve while no solution exists (with ``replan_iterations``).
     r_max_m : float
         Radius of ``NeighborSample`` (Alg. 10-11).
     repair_samples : int
@@ -118,6 +124,8 @@ class DynamicPlannerParams:
     loop_rate_hz: float = 10.0
     replan_budget_fraction: float = 0.5
     replan_max_time_s: float = 0.5
+    replan_iterations: int | None = None
+    replan_max_iterations: int = 40_000
     r_max_m: float = 1.0
     repair_samples: int = 48
     interp_step_m: float = 0.10
@@ -146,6 +154,10 @@ class DynamicPlannerParams:
                                    f"must be in (0, 1], got {self.replan_budget_fraction}")
         if self.repair_samples < 1:
             raise InvalidParameter("repair_samples", f"must be >= 1, got {self.repair_samples}")
+        if self.replan_iterations is not None and self.replan_iterations < 1:
+            raise InvalidParameter("replan_iterations", f"must be >= 1 or None, got {self.replan_iterations}")
+        if self.replan_max_iterations < 1:
+            raise InvalidParameter("replan_max_iterations", f"must be >= 1, got {self.replan_max_iterations}")
 
     @property
     def period_s(self) -> float:
@@ -537,7 +549,8 @@ class DynamicPlanner:
         budget = prm.replan_budget_fraction * prm.period_s
         r = informed_rrtstar(space, start, self.goal, time_budget_s=budget,
                              max_time_s=max(budget, prm.replan_max_time_s), range_m=prm.range_m,
-                             seed=self._seed)
+                             seed=self._seed, iterations=prm.replan_iterations,
+                             max_iterations=prm.replan_max_iterations)
         self._seed = None
         if not r.exact:
             raise PlannerTimedOut(prm.replan_max_time_s, r.solve_time_s)
