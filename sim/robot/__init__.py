@@ -44,7 +44,13 @@ from sim.robot.people import (
     parse_eth_ucy,
     parse_obsmat,
 )
-from sim.robot.social_force import SocialForceCrowd, SocialForceParams, WallField, circle_crossing
+from sim.robot.social_force import (
+    ShuttleCrowd,
+    SocialForceCrowd,
+    SocialForceParams,
+    WallField,
+    circle_crossing,
+)
 from sim.robot.world import RobotObservation, RobotWorld, disc_hits_cells
 
 __all__ = [
@@ -70,6 +76,7 @@ __all__ = [
     "RobotWorld",
     "ScanMatchLocalisation",
     "ScanMatchParams",
+    "ShuttleCrowd",
     "SocialForceCrowd",
     "SocialForceParams",
     "WallField",

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,7 @@ from sim.robot.maps import OccupancyGrid
 from sim.robot.people import PeopleState
 
 __all__ = [
+    "ShuttleCrowd",
     "SocialForceCrowd",
     "SocialForceParams",
     "WallField",
@@ -345,6 +347,37 @@ class SocialForceCrowd:
     def state(self) -> PeopleState:
         """People as a :class:`~sim.robot.people.PeopleState` (map frame)."""
         return PeopleState(self.ids.copy(), self.pos.copy(), self.vel.copy(), self.radii.copy())
+
+
+class ShuttleCrowd(SocialForceCrowd):
+    """Social-force people who walk back and forth between their start and their goal for as long as the
+    simulation runs: a steady flow across a route, where people who stood on their goals for ever would
+    become walls. ``trips`` counts the ends each person has reached.
+
+    >>> crowd = ShuttleCrowd(np.array([[0.0, 0.0]]), np.array([[8.0, 0.0]]))
+    >>> xs = []
+    >>> for _ in range(100):
+    ...     crowd.step(0.1)
+    ...     xs.append(float(crowd.positions_m[0, 0]))
+    >>> int(crowd.trips[0]), max(xs) > 7.8, xs[-1] < 6.5          # there, and on its way back
+    (1, True, True)
+    """
+
+    def __init__(self, positions_m: FloatArray, goals_m: FloatArray, **kwargs: Any) -> None:
+        super().__init__(positions_m, goals_m, **kwargs)
+        self._other_end = self.pos.copy()
+        self.trips = np.zeros(len(self.pos), dtype=np.int64)
+
+    def step(self, dt_s: float, robot_xy: FloatArray | None = None, robot_vel: FloatArray | None = None,
+             robot_radius_m: float = 0.3) -> None:
+        """One step of the social-force model; people who arrived turn round."""
+        super().step(dt_s, robot_xy, robot_vel, robot_radius_m)
+        turn = np.flatnonzero(self.arrived)
+        if len(turn):
+            goals = self.goals.copy()
+            goals[turn], self._other_end[turn] = self._other_end[turn].copy(), self.goals[turn].copy()
+            self.trips[turn] += 1
+            self.set_goals(goals)
 
 
 def circle_crossing(n: int, radius_m: float, rng: np.random.Generator,

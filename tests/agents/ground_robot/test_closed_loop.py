@@ -31,6 +31,7 @@ from sim.robot import (
     PedestrianReplay,
     Pose2D,
     RobotWorld,
+    ShuttleCrowd,
     SocialForceCrowd,
     grid_from_rectangles,
     load_map,
@@ -43,6 +44,8 @@ R_ROBOT = 0.25
 # a lighter PF-MPEPC budget keeps the suite fast; the full Table 9.1 budget runs in bench/crowd.py
 FAST = PFMPEPCParams(n_candidates=120, n_particles=20)
 LIDAR = LidarConfig(n_beams=271, range_max_m=5.5)
+# from-scratch solves counted in iterations, not seconds: an episode does not depend on the machine's load
+PLANNER = DynamicPlannerParams(robot_radius_m=0.4, replan_iterations=2000, replan_max_iterations=60_000)
 
 
 @pytest.fixture(scope="module")
@@ -80,32 +83,52 @@ def _world(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, people, see
                       np.random.default_rng(seed), people=people, robot_radius_m=R_ROBOT)
 
 
+def _walks_through(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether a social-force person alone walks from ``a`` to ``b`` (wall forces at door frames and clutter
+    can hold one on a line that is geometrically free)."""
+    alone = SocialForceCrowd(a[None], b[None], grid=grid, rng=np.random.default_rng(0))
+    for _ in range(round((math.hypot(*(b - a)) / 0.8 + 5.0) / 0.1)):
+        alone.step(0.1)
+        if alone.arrived[0]:
+            return True
+    return False
+
+
 def _crossing_people(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, n: int,
-                     rng: np.random.Generator) -> SocialForceCrowd | None:
-    """Social-force people (they react to the robot) who cross the robot's route.
+                     rng: np.random.Generator) -> ShuttleCrowd | None:
+    """Social-force people (they react to the robot) who cross the robot's route, back and forth.
 
     Social-force people walk straight to their goals (no path planning), so each one gets a start and a
-    goal with a free straight line between them (0.3 m clearance), both at least 1 m off the route (so
-    nobody stands on it), the line passing within 1 m of the route's middle part and not within 3 m of the
-    robot's start. None if the map has
+    goal with a free straight line between them (0.3 m clearance), both at least 0.7 m off the route (they
+    turn round there), the line passing within 1 m of the route's middle part, crossing it at more than
+    45 degrees (people walking head-on along a corridor narrower than a robot and a person side by side
+    are a different case: the robot can only wait, see the crowd benchmark), and not within 3 m of the
+    robot's start, and a person alone must actually walk it (:func:`_walks_through`). None if the map has
     fewer than ``n`` such lines for this route.
     """
-    pl = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
-                        np.random.default_rng(9))
+    pl = DynamicPlanner(grid, goal, PLANNER, np.random.default_rng(9))
     route = pl.step(np.zeros((0, 2)), None, (*start, 0.0), 0.0).path_xy_m
     tree = cKDTree(route)
-    mid = route[len(route) // 5 : -len(route) // 5]
+    mid = route[len(route) // 6 : -len(route) // 6]
     free = free_cells_xy(grid, 0.3)
-    free = free[tree.query(free)[0] > 1.0]
+    free = free[tree.query(free)[0] > 0.7]
     starts, goals = [], []
-    for _ in range(20000):
+    for _ in range(40000):
         a, b = free[rng.integers(len(free), size=2)]
         if not 2.0 < math.hypot(*(a - b)) < 9.0:
             continue
         line = a + np.linspace(0.0, 1.0, 40)[:, None] * (b - a)
-        if cKDTree(mid).query(line)[0].min() > 1.0 or np.hypot(*(line - start).T).min() < 3.0:
+        d_mid, i_mid = cKDTree(mid).query(line)
+        if d_mid.min() > 1.0 or np.hypot(*(line - start).T).min() < 3.0:
+            continue
+        k = int(i_mid[np.argmin(d_mid)])  # where the line meets the route: it must cross, not run along
+        along = mid[min(k + 3, len(mid) - 1)] - mid[max(k - 3, 0)]
+        cos = abs(float(np.dot(along, b - a))) / (np.hypot(*along) * np.hypot(*(b - a)) + 1e-12)
+        if cos > math.cos(math.radians(45.0)):
             continue
         if any(disc_hits_cells(grid, x, y, 0.3, unknown_is_obstacle=True) for x, y in line):
+            continue
+        if not _walks_through(grid, a, b):
             continue
         starts.append(a)
         goals.append(b)
@@ -113,12 +136,10 @@ def _crossing_people(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, n
             break
     if len(starts) < n:
         return None
-    return SocialForceCrowd(np.array(starts), np.array(goals), grid=grid, rng=rng)
+    return ShuttleCrowd(np.array(starts), np.array(goals), grid=grid, rng=rng)
 
 
-# Among people only the museum case is asserted: in the office corridor with 4 crossing people the episode
-# depends on OMPL's wall-clock budgets and failed under CI load (timeouts, one contact) — see the crowd bench.
-@pytest.mark.parametrize(("which", "n_people"), [("office", 0), ("museum", 0), ("museum", 4)])
+@pytest.mark.parametrize(("which", "n_people"), [("office", 0), ("museum", 0), ("office", 3), ("museum", 4)])
 def test_reaches_goals_in_real_maps_without_collision(maps, which: str, n_people: int) -> None:
     grid = maps[which]
     people = None
@@ -128,15 +149,15 @@ def test_reaches_goals_in_real_maps_without_collision(maps, which: str, n_people
         if people is not None or not n_people:
             break
     assert people is not None or not n_people
-    # OMPL's time budgets make an episode among people not exactly repeatable: randomised planners are
-    # judged on their success rate over seeds (CONVENTIONS §3) — here at least 2 of 3 planner seeds; the
-    # empty maps must succeed on the first. Walls are never touched in any episode.
+    # OMPL draws from one generator per process (seeded once), so an episode depends on what was planned
+    # before it in the process: randomised planners are judged on their success rate over seeds
+    # (CONVENTIONS §3) — here at least 2 of 3 planner seeds; the empty maps must succeed on the first.
+    # Walls are never touched in any episode.
     outcomes = []
     for planner_seed in (2, 5, 8) if n_people else (2,):
         people_now = copy.deepcopy(people)
         world = _world(grid, start, goal, people_now, seed=1)
-        planner = DynamicPlanner(grid, goal, DynamicPlannerParams(robot_radius_m=0.4, replan_max_time_s=2.0),
-                                 np.random.default_rng(planner_seed))
+        planner = DynamicPlanner(grid, goal, PLANNER, np.random.default_rng(planner_seed))
         config = EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=90.0)
         res = run_episode(world, planner, _navigator(4), config)
         assert _wall_distance(grid, res.poses[:, :2]).min() > R_ROBOT  # independent of the world's own test
