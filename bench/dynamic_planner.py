@@ -4,7 +4,9 @@ Both planners see the same closed-loop world (social-force crowd of 30, a 5.5 m 
 follows the path handed out at 0.5 m/s, one loop = 0.1 s of world time) on the real office and museum
 maps. Printed per map and planner: loop rate (mean, and over the slowest 5 % of loops), share of loops
 with a complete valid path, path length to go, min clearance, path change between loops (mean distance
-of the new path's first 3 m from the old one: indecision), and keep/repair/replan counts.
+of the new path's first 3 m from the old one: indecision), and keep/repair/replan counts. A third row caps
+a from-scratch solve at one loop period (``replan_max_time_s = 0.1``: the loop never runs slower than
+~10 Hz; a loop that finds nothing hands out the valid prefix of the last path and the next one tries again).
 
 Run: ``.venv/bin/python bench/dynamic_planner.py [--loops 200]``. Thesis: >= 2 Hz needed, 4 Hz reached.
 """
@@ -40,10 +42,10 @@ def _change(old: np.ndarray, new: np.ndarray) -> float:
     return float(d.mean())
 
 
-def run(grid, start, goal, cls, loops: int, seed: int) -> dict[str, float]:
+def run(grid, start, goal, cls, params: DynamicPlannerParams, loops: int, seed: int) -> dict[str, float]:
     rng = np.random.default_rng(seed)
     world = CrowdWorld(grid, start.copy(), 30, rng, tuple(start))
-    pl = cls(grid, goal, DynamicPlannerParams(loop_rate_hz=10.0), np.random.default_rng(seed + 1))
+    pl = cls(grid, goal, params, np.random.default_rng(seed + 1))
     times, ok, changes, clear = [], 0, [], []
     prev = np.zeros((0, 2))
     n = 0
@@ -86,15 +88,20 @@ def main() -> None:
         d[d > 20.0] = 0.0
         a, b = np.unravel_index(np.argmax(d), d.shape)
         rows = {}
-        for cls in (DynamicPlanner, ReplanEveryLoop):
-            res = [run(grid, pts[a], pts[b], cls, args.loops, 100 + s) for s in range(args.seeds)]
+        default = DynamicPlannerParams(loop_rate_hz=10.0)
+        capped = DynamicPlannerParams(loop_rate_hz=10.0, replan_max_time_s=0.1)
+        for label, cls, prm in (("DynamicPlanner", DynamicPlanner, default),
+                                ("DynamicPlanner cap 0.1 s", DynamicPlanner, capped),
+                                ("ReplanEveryLoop", ReplanEveryLoop, default)):
+            res = [run(grid, pts[a], pts[b], cls, prm, args.loops, 100 + s) for s in range(args.seeds)]
             m = {k: float(np.nanmean([r[k] for r in res])) for k in res[0]}
-            rows[cls.__name__] = m
-            print(f"{name:7s} {cls.__name__:24s} {m['hz']:6.1f} {m['hz_p95']:10.1f} {m['ok']:5.2f} "
+            rows[label] = m
+            print(f"{name:7s} {label:24s} {m['hz']:6.1f} {m['hz_p95']:10.1f} {m['ok']:5.2f} "
                   f"{m['min_clear']:6.2f} {m['change']:8.3f} {m['to_go']:7.1f}  "
                   f"{m['keep']:.0f}/{m['repair']:.0f}/{m['replan']:.0f}/{m['failed']:.0f}")
-        r = rows["DynamicPlanner"]["hz"] / rows["ReplanEveryLoop"]["hz"]
-        print(f"{name:7s} rate ratio dynamic / replan-every-loop = {r:.1f}x")
+        for label in ("DynamicPlanner", "DynamicPlanner cap 0.1 s"):
+            r = rows[label]["hz"] / rows["ReplanEveryLoop"]["hz"]
+            print(f"{name:7s} rate ratio {label} / replan-every-loop = {r:.1f}x")
 
 
 if __name__ == "__main__":
