@@ -34,7 +34,7 @@ from numba import njit
 
 from app.navigation.risk_integral import SECONDS_PER_HOUR, GridGeometry, _risk_m, path_time_integrated_risk
 from app.navigation.riskrrtx import TreePath, _cell_ok
-from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node
+from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node, tree_setup
 
 __all__ = ["DynamicRRTStar", "DynamicRRTStarParams"]
 
@@ -294,21 +294,13 @@ class DynamicRRTStar:
         rng: np.random.Generator,
         params: DynamicRRTStarParams | None = None,
     ) -> None:
-        if speed_mps <= 0:
-            raise ValueError(f"speed_mps must be positive, got {speed_mps}")
         self.params = params if params is not None else DynamicRRTStarParams()
+        t = tree_setup(risk_per_h, geometry.cell_m, speed_mps, self.params.ball_radius_m, SECONDS_PER_HOUR)
         self.geometry = geometry
         self.speed_mps = float(speed_mps)
         self._rng = rng
-        self._risk = checked_risk_map(risk_per_h)
-        rows, cols = self._risk.shape
-        self._width_m = cols * geometry.cell_m
-        self._height_m = rows * geometry.cell_m
-        self._scale = self.speed_mps * SECONDS_PER_HOUR
-        self._bm = max(self.params.ball_radius_m, geometry.cell_m)
-        self._nbx = max(1, math.ceil(self._width_m / self._bm))
-        self._nby = max(1, math.ceil(self._height_m / self._bm))
-        self._head = np.full(self._nbx * self._nby, -1, dtype=np.int64)
+        self._risk, self._width_m, self._height_m, self._scale = t.risk, t.width_m, t.height_m, t.scale
+        self._bm, self._nbx, self._nby, self._head = t.bucket_m, t.nbx, t.nby, t.head
         self._counts = np.zeros(1, dtype=np.int64)
         self._alloc(1024)
         goal = np.asarray(goal_xy_m, dtype=np.float64)

@@ -44,7 +44,7 @@ from app.navigation.risk_integral import (
     _risk_m,
     path_time_integrated_risk,
 )
-from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node
+from app.navigation.rrtx_spatial import bucket_insert, checked_risk_map, near_nodes, nearest_node, tree_setup
 
 __all__ = ["RiskRRTX", "RiskRRTXParams", "TreePath"]
 
@@ -360,23 +360,15 @@ class RiskRRTX:
         rng: np.random.Generator,
         params: RiskRRTXParams | None = None,
     ) -> None:
-        if speed_mps <= 0:
-            raise ValueError(f"speed_mps must be positive, got {speed_mps}")
         self.params = params if params is not None else RiskRRTXParams()
+        t = tree_setup(risk_per_h, geometry.cell_m, speed_mps, self.params.ball_radius_m, SECONDS_PER_HOUR)
         self.geometry = geometry
         self.speed_mps = float(speed_mps)
         self._rng = rng
-        self._risk = checked_risk_map(risk_per_h)
-        rows, cols = self._risk.shape
-        self._width_m = cols * geometry.cell_m
-        self._height_m = rows * geometry.cell_m
-        self._scale = self.speed_mps * SECONDS_PER_HOUR  # (risk x m) -> casualties
+        self._risk, self._width_m, self._height_m = t.risk, t.width_m, t.height_m
+        self._scale = t.scale  # (risk x m) -> casualties
         self._eps = self.params.epsilon_casualties * self._scale
-        bm = max(self.params.ball_radius_m, geometry.cell_m)
-        self._bm = bm
-        self._nbx = max(1, math.ceil(self._width_m / bm))
-        self._nby = max(1, math.ceil(self._height_m / bm))
-        self._head = np.full(self._nbx * self._nby, -1, dtype=np.int64)
+        self._bm, self._nbx, self._nby, self._head = t.bucket_m, t.nbx, t.nby, t.head
         self._alloc_nodes(1024)
         self._alloc_edges(16 * 1024)
         goal = np.asarray(goal_xy_m, dtype=np.float64)
@@ -389,8 +381,8 @@ class RiskRRTX:
         self._parent[GOAL] = -1
         self._adj_head[GOAL] = -1
         self._counts[0] = 1
-        bucket_insert(GOAL, self._xy, self._head, self._nxt, geometry.origin_x_m, geometry.origin_y_m, bm,
-                      self._nbx, self._nby)
+        bucket_insert(GOAL, self._xy, self._head, self._nxt, geometry.origin_x_m, geometry.origin_y_m,
+                      self._bm, self._nbx, self._nby)
 
     # ------------------------------------------------------------------ storage
     def _alloc_nodes(self, cap: int) -> None:

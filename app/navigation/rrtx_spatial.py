@@ -8,12 +8,14 @@ is incremental (insertion is O(1)), which a scipy ``cKDTree`` is not; queries fi
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-__all__ = ["bucket_insert", "bucket_of", "checked_risk_map", "near_nodes", "nearest_node"]
+__all__ = ["TreeSetup", "bucket_insert", "bucket_of", "checked_risk_map", "near_nodes", "nearest_node",
+           "tree_setup"]
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
@@ -38,6 +40,42 @@ def checked_risk_map(risk_per_h: npt.ArrayLike) -> FloatArray:
     if np.any(risk < 0):
         raise ValueError("risk map holds negative values; mark forbidden cells with inf, not -1")
     return risk
+
+
+@dataclass(frozen=True, eq=False)
+class TreeSetup:
+    """What both tree planners derive from their inputs: the checked risk map, the map extent (m), the
+    divisor ``speed x seconds_per_hour`` that turns the (risk/h x m) line integral into casualties, and the
+    empty bucket grid (side ``bucket_m``, ``nbx x nby`` buckets, ``head`` all -1)."""
+
+    risk: FloatArray
+    width_m: float
+    height_m: float
+    scale: float
+    bucket_m: float
+    nbx: int
+    nby: int
+    head: IntArray
+
+
+def tree_setup(risk_per_h: npt.ArrayLike, cell_m: float, speed_mps: float, ball_radius_m: float,
+               seconds_per_hour: float) -> TreeSetup:
+    """Check the inputs of a tree planner and lay out its bucket grid (buckets of the ball radius, at
+    least one cell).
+
+    >>> t = tree_setup(np.zeros((4, 6)), 10.0, 5.0, 25.0, 3600.0)
+    >>> t.width_m, t.height_m, t.scale, t.nbx, t.nby, t.head.tolist()
+    (60.0, 40.0, 18000.0, 3, 2, [-1, -1, -1, -1, -1, -1])
+    """
+    if speed_mps <= 0:
+        raise ValueError(f"speed_mps must be positive, got {speed_mps}")
+    risk = checked_risk_map(risk_per_h)
+    rows, cols = risk.shape
+    width, height = cols * cell_m, rows * cell_m
+    bm = max(ball_radius_m, cell_m)
+    nbx, nby = max(1, math.ceil(width / bm)), max(1, math.ceil(height / bm))
+    return TreeSetup(risk, width, height, float(speed_mps) * seconds_per_hour, bm, nbx, nby,
+                     np.full(nbx * nby, -1, dtype=np.int64))
 
 
 @njit(cache=True)
