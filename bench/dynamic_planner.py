@@ -4,9 +4,9 @@ Both planners see the same closed-loop world (social-force crowd of 30, a 5.5 m 
 follows the path handed out at 0.5 m/s, one loop = 0.1 s of world time) on the real office and museum
 maps. Printed per map and planner: loop rate (mean, and over the slowest 5 % of loops), share of loops
 with a complete valid path, path length to go, min clearance, path change between loops (mean distance
-of the new path's first 3 m from the old one: indecision), and keep/repair/replan counts. A third row caps
-a from-scratch solve at one loop period (``replan_max_time_s = 0.1``: the loop never runs slower than
-~10 Hz; a loop that finds nothing hands out the valid prefix of the last path and the next one tries again).
+of the new path's first 3 m from the old one: indecision), and keep/repair/replan counts. By default a
+from-scratch solve is capped at one loop period while the robot has a path to follow
+(``hold_rate_while_following``); the "no hold" row lets it grow up to ``replan_max_time_s`` (0.5 s) instead.
 
 Run: ``.venv/bin/python bench/dynamic_planner.py [--loops 200]``. Thesis: >= 2 Hz needed, 4 Hz reached.
 """
@@ -89,9 +89,9 @@ def main() -> None:
         a, b = np.unravel_index(np.argmax(d), d.shape)
         rows = {}
         default = DynamicPlannerParams(loop_rate_hz=10.0)
-        capped = DynamicPlannerParams(loop_rate_hz=10.0, replan_max_time_s=0.1)
+        unheld = DynamicPlannerParams(loop_rate_hz=10.0, hold_rate_while_following=False)
         for label, cls, prm in (("DynamicPlanner", DynamicPlanner, default),
-                                ("DynamicPlanner cap 0.1 s", DynamicPlanner, capped),
+                                ("DynamicPlanner, no hold", DynamicPlanner, unheld),
                                 ("ReplanEveryLoop", ReplanEveryLoop, default)):
             res = [run(grid, pts[a], pts[b], cls, prm, args.loops, 100 + s) for s in range(args.seeds)]
             m = {k: float(np.nanmean([r[k] for r in res])) for k in res[0]}
@@ -99,7 +99,7 @@ def main() -> None:
             print(f"{name:7s} {label:24s} {m['hz']:6.1f} {m['hz_p95']:10.1f} {m['ok']:5.2f} "
                   f"{m['min_clear']:6.2f} {m['change']:8.3f} {m['to_go']:7.1f}  "
                   f"{m['keep']:.0f}/{m['repair']:.0f}/{m['replan']:.0f}/{m['failed']:.0f}")
-        for label in ("DynamicPlanner", "DynamicPlanner cap 0.1 s"):
+        for label in ("DynamicPlanner", "DynamicPlanner, no hold"):
             r = rows[label]["hz"] / rows["ReplanEveryLoop"]["hz"]
             print(f"{name:7s} rate ratio {label} / replan-every-loop = {r:.1f}x")
 

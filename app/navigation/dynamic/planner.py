@@ -91,7 +91,12 @@ class DynamicPlannerParams:
     replan_budget_fraction : float
         Share of the loop period Informed-RRT* optimises a from-scratch path.
     replan_max_time_s : float
-        Cap of a from-scratch solve while no solution exists yet.
+        Cap of a from-scratch solve while no solution exists yet, when the robot has no path to follow.
+    hold_rate_while_following : bool
+        While the last loop handed out a path, cap a from-scratch solve at one loop period instead: the loop
+        keeps its rate, a loop that finds nothing hands out the valid part of the last path (the robot stops
+        at its end if it must) and the next loop tries again. Only a robot with nothing to follow waits up to
+        ``replan_max_time_s`` for a first path.
     replan_iterations : int, optional
         Count the from-scratch budget in Informed-RRT* iterations instead of time (the cap is then
         ``replan_max_iterations``): a loop's outcome no longer depends on how busy the machine is, which
@@ -124,6 +129,7 @@ class DynamicPlannerParams:
     loop_rate_hz: float = 10.0
     replan_budget_fraction: float = 0.5
     replan_max_time_s: float = 0.5
+    hold_rate_while_following: bool = True
     replan_iterations: int | None = None
     replan_max_iterations: int = 40_000
     r_max_m: float = 1.0
@@ -394,12 +400,14 @@ class DynamicPlanner:
         self.path: FloatArray = np.zeros((0, 2))
         self._seed: int | None = int(rng.integers(1, 2**31 - 1))  # OMPL honours it once per process
         self.counts: dict[str, int] = {a.value: 0 for a in LoopAction}
+        self._following = False  # whether the last loop handed out a path (complete or its valid part)
 
     # ---- public ---------------------------------------------------------------------------------------
     def set_goal(self, goal_xy_m: NDArray[Any] | tuple[float, float]) -> None:
         """New goal: the path is reset (Alg. 9 lines 2-3)."""
         self.goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
         self.path = np.zeros((0, 2))
+        self._following = False
 
     def step(self, scan_points_xy_m: NDArray[Any] | None, people: NDArray[Any] | None,
              robot_pose: NDArray[Any] | tuple[float, ...], now_s: float) -> LoopResult:
@@ -438,12 +446,14 @@ class DynamicPlanner:
                 raise NoPathFound(f"the {action.value} path is not valid in this loop's search space")
         except NavigationError as err:
             partial = self._valid_prefix(space, robot)
+            self._following = len(partial) >= 2
             self.path = np.zeros((0, 2))
             res = ground_failure(err, planner=self.name, params=self._params(),
                                  solve_time_s=time.perf_counter() - t0, nodes=nodes,
                                  extras={"partial_path_xy_m": partial})
             return self._out(LoopAction.FAILED, chi, res, now_s, t0, space)
         self.path = path
+        self._following = True
         res = ground_success(space, path, planner=self.name, params=self._params(),
                              solve_time_s=time.perf_counter() - t0, nodes=nodes,
                              extras={"action": action.value, "chi": chi,
@@ -547,13 +557,16 @@ class DynamicPlanner:
         if cs == 0 or cs != cg:
             raise NoPathFound("people or sensed obstacles cut the goal off from the robot")
         budget = prm.replan_budget_fraction * prm.period_s
+        cap = prm.replan_max_time_s
+        if prm.hold_rate_while_following and self._following:
+            cap = min(cap, prm.period_s)
         r = informed_rrtstar(space, start, self.goal, time_budget_s=budget,
-                             max_time_s=max(budget, prm.replan_max_time_s), range_m=prm.range_m,
+                             max_time_s=max(budget, cap), range_m=prm.range_m,
                              seed=self._seed, iterations=prm.replan_iterations,
                              max_iterations=prm.replan_max_iterations)
         self._seed = None
         if not r.exact:
-            raise PlannerTimedOut(prm.replan_max_time_s, r.solve_time_s)
+            raise PlannerTimedOut(max(budget, cap), r.solve_time_s)
         return LoopAction.REPLAN, r.waypoints_xy_m, chi, r.n_vertices
 
     @staticmethod
