@@ -212,9 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--planners", default=",".join(PLANNERS))
     ap.add_argument("--lookahead", type=float, default=NAV.lookahead_m, help="local goal distance (m)")
     ap.add_argument("--lambda-obstacle", type=float, default=NAV.pfmpepc.lambda_obstacle)
+    ap.add_argument("--no-evade", action="store_true",
+                    help="PF-MPEPC brakes whenever every candidate is likely to collide (evade_min_s None)")
     args = ap.parse_args(argv)
     NAV = replace(NAV, lookahead_m=args.lookahead,
-                  pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle))
+                  pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle,
+                                  evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s))
     scenarios = [s for s in args.scenarios.split(",") if s]
     planners = [p for p in args.planners.split(",") if p]
     t_all = time.perf_counter()
