@@ -30,7 +30,7 @@ import ompl.util as ou
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
-from app.navigation.dynamic.informed import _Walk
+from app.navigation.dynamic.informed import _Counter, _Walk
 from app.navigation.dynamic.occupancy import SearchSpace
 from app.navigation.dynamic.postprocess import interpolate
 from app.navigation.dynamic.result import GroundPlanResult, ground_failure, ground_success
@@ -142,16 +142,29 @@ class _Objective(ob.OptimizationObjective):  # type: ignore[misc]
 
 def courier_plan(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float, float],
                  goal_xy_m: NDArray[Any] | tuple[float, float], *, time_budget_s: float,
-                 params: CourierParams = CourierParams(), rng: np.random.Generator | None = None
-                 ) -> GroundPlanResult:
+                 params: CourierParams = CourierParams(), rng: np.random.Generator | None = None,
+                 iterations: int | None = None) -> GroundPlanResult:
     """Plan the Courier's global path with ``og.RRTstar`` minimising (9.1) for ``time_budget_s``.
 
+    The budget counts the search only: the compiled cost and validity functions are run once before the
+    clock starts (their first call in a process compiles them, which can take longer than the budget).
+    With ``iterations`` the budget is counted in RRT* iterations instead, so the outcome does not depend
+    on how busy the machine is (tests, benchmarks); ``time_budget_s`` is then only recorded.
+
     Returns a :class:`GroundPlanResult` (states every ``interp_step_m``; ``extras["cost"]`` is (9.1)).
-    Failures are typed: ``StartBlocked``, ``GoalBlocked``, ``PlannerTimedOut`` (no path in the budget).
-    ``rng`` seeds OMPL (honoured once per process).
+    Failures are typed: ``StartBlocked``, ``GoalBlocked``, ``PlannerTimedOut`` (no path in the budget),
+    ``InvalidParameter`` (``time_budget_s`` or ``iterations`` not > 0). ``rng`` seeds OMPL (honoured once
+    per process).
     """
+    if not time_budget_s > 0.0:
+        raise InvalidParameter("time_budget_s", f"must be > 0, got {time_budget_s}")
+    if iterations is not None and iterations < 1:
+        raise InvalidParameter("iterations", f"must be >= 1, got {iterations}")
     t0 = time.perf_counter()
-    prm = {"delta_1": params.delta_1, "delta_2": params.delta_2, "deadline_s": float(time_budget_s)}
+    prm: dict[str, float] = {"delta_1": params.delta_1, "delta_2": params.delta_2,
+                             "deadline_s": float(time_budget_s)}
+    if iterations is not None:
+        prm["iterations"] = float(iterations)
     name = "courier_rrtstar"
     s = np.asarray(start_xy_m, dtype=np.float64).reshape(2)
     g = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
@@ -194,13 +207,24 @@ def courier_plan(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float, flo
     planner.setRange(params.range_m)
     planner.setProblemDefinition(pdef)
     planner.setup()
-    planner.solve(ob.timedPlannerTerminationCondition(float(time_budget_s)))
+    # compile (or load from numba's cache) before the budget starts
+    _motion_cost(field, 0.0, 0.0, 0.5, 0.5, space.resolution_m, space.robot_radius_m, params.eps_m,
+                 params.delta_1, params.delta_2)
+    space.motion_fn()(float(s[0]), float(s[1]), float(s[0]), float(s[1]))
+    state_ok(float(s[0]), float(s[1]))
+    t_solve = time.perf_counter()
+    if iterations is None:
+        planner.solve(ob.timedPlannerTerminationCondition(float(time_budget_s)))
+    else:
+        count = _Counter()
+        count.limit = iterations
+        planner.solve(ob.PlannerTerminationCondition(count))
     pd = ob.PlannerData(si)
     planner.getPlannerData(pd)
     nodes = int(pd.numVertices())
     if not pdef.hasExactSolution():
         cs = space.states_valid(np.stack([s, g]))
-        err = PlannerTimedOut(time_budget_s, time.perf_counter() - t0) if cs.all() else NoPathFound()
+        err = PlannerTimedOut(time_budget_s, time.perf_counter() - t_solve) if cs.all() else NoPathFound()
         return ground_failure(err, planner=name, params=prm, solve_time_s=time.perf_counter() - t0,
                               nodes=nodes)
     path = pdef.getSolutionPath()

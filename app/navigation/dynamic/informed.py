@@ -176,6 +176,9 @@ def informed_rrtstar(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float,
     planner.setGoalBias(float(goal_bias))
     planner.setProblemDefinition(pdef)
     planner.setup()
+    # the validity functions compile at their first call in a process: not inside the budget
+    state_ok(float(s[0]), float(s[1]))
+    space.motion_fn()(float(s[0]), float(s[1]), float(s[0]), float(s[1]))
     t0 = time.perf_counter()
     if iterations is None:
         planner.solve(ob.timedPlannerTerminationCondition(float(time_budget_s)))
