@@ -326,7 +326,7 @@ def ballistic_state_at(
     Examples
     --------
     >>> s = ballistic_state_at(0.0, 1.0, 0.01, 12.0, 0.5)
-    >>> [round(float(v), 9) for v in (s.distance_m, s.drop_m, s.velocity_x_mps, s.velocity_y_mps)]
+    >>> [round(float(v), 9) + 0.0 for v in (s.distance_m, s.drop_m, s.velocity_x_mps, s.velocity_y_mps)]
     [0.0, 0.0, 12.0, 0.5]
     """
     t, m, c, vx0, vy0 = _bcast(time_s, mass_kg, c_kgpm, vx0_mps, vy0_mps)

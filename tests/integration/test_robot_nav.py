@@ -393,7 +393,13 @@ def test_robot_page_shows_path_scan_and_sends_goal_and_stop(system, nav, office)
                 timeout=15_000,
             )
             shown_id = page.locator("#robot-map").get_attribute("data-path-id")
-            assert shown_id == nav.latest()[1].path_id or shown_id in {m.path_id for _, m in nav.paths}
+            # the page (WebSocket) and the robot (Zenoh) are told by different transports: the robot may
+            # hear of the shown path a moment after the page
+            def robot_has_it() -> bool:
+                with nav.lock:
+                    return shown_id in {m.path_id for _, m in nav.paths}
+
+            wait_until(robot_has_it, 5, 0.05, f"the robot receives the path the page shows ({shown_id})")
             ng = system.http.get("/api/v1/robots/navtest-1/nav").json()["goal"]["goal"]
             assert math.hypot(ng["x_m"] - goal[0], ng["y_m"] - goal[1]) < 0.2  # the click landed on the goal
             page.click('[data-testid="stop"]')
