@@ -61,10 +61,11 @@ def test_more_iterations_grow_a_bigger_tree_and_the_cap_bounds_an_impossible_sea
     big = informed_rrtstar(space, (1.0, 1.0), (7.0, 5.0), time_budget_s=1.0, iterations=6000)
     assert small.exact and big.exact
     assert big.n_vertices > small.n_vertices
-    # a goal inside the wall's inflation cannot be reached: the search stops at the cap, no solution
+    # a goal inside the wall's inflation cannot be reached: the search stops at the iteration cap (at most
+    # one vertex per iteration, plus the start), not at the 10 s time budget; no solution
     walled = informed_rrtstar(space, (1.0, 1.0), (3.2, 2.0), time_budget_s=10.0, iterations=100,
                               max_iterations=2000)
-    assert not walled.exact and walled.solve_time_s < 5.0
+    assert not walled.exact and 100 < walled.n_vertices <= 2001
 
 
 @pytest.mark.parametrize("field", ["iterations", "max_iterations"])
