@@ -4,6 +4,10 @@ Scenarios
     ``circle_invisible_{5,10,20}``  CrowdNav circle crossing (radius 4 m, robot (0,-4) -> (0,4)), people
                                     who do not see the robot (CrowdNav's "invisible" setting);
     ``circle_social_{5,10,20}``     the same, people who react to the robot (social force);
+    ``corridor_social_{1,3}``       a 14 m corridor 1.8 m wide (a robot and a person fit side by side with
+                                    0.7 m to spare), people who react walking head-on at the robot from
+                                    the far end (lateral offset, speed and spacing per seed): the meeting
+                                    that the cloud planner alone cannot resolve (no path past a person);
     ``replay_{zara01,zara02,hotel,students003}``  real ETH/UCY trajectories (data frame = map frame, an
                                     open map over the scene), the robot crossing the main flow through the
                                     scene centre, each seed a different time window.
@@ -12,7 +16,9 @@ Planners
     ``scratch``   Informed-RRT* replanned from scratch every loop + PF-MPEPC;
     ``vfh``       VFH+ alone on the straight line to the goal (a reactive baseline);
     ``straight``  straight-line pure pursuit (the waypoint follower) with the safety stop.
-All share the on-board velocity manager (safety stop 0.1 m ahead) and the recovery sequence.
+All share the on-board velocity manager (safety stop 0.1 m ahead) and the recovery sequence; ours and
+scratch also the navigator's turn on the spot towards a local goal behind
+(``NavigationParams.rotate_in_place_rad``; ``--no-rotate`` is the ablation).
 
 Metrics (CrowdNav / HuNavSim): success, collision and timeout rates; time to goal and path length ratio
 (successful episodes); minimum distance to people (surface to surface); danger frequency (share of time
@@ -63,10 +69,12 @@ DATA = REPO.parent / "shared" / "data" / "pedestrians"
 R_ROBOT = 0.25
 PLAN_EVERY = 4  # world steps (0.1 s) per global-planner loop: 2.5 Hz
 CIRCLE_TIME_S = 45.0  # CrowdNav's 25 s is for a 1 m/s robot; at 0.4 m/s the 8 m take 20 s: allow 2.25x
+CORRIDOR_W_M, CORRIDOR_L_M = 1.8, 14.0
 PLANNERS = ("ours", "scratch", "vfh", "straight")
 SCENARIOS = (
     "circle_invisible_5", "circle_invisible_10", "circle_invisible_20",
     "circle_social_5", "circle_social_10", "circle_social_20",
+    "corridor_social_1", "corridor_social_3",
     "replay_zara01", "replay_zara02", "replay_hotel", "replay_students003",
 )
 
@@ -108,6 +116,19 @@ def scene(name: str, seed: int) -> Scene:
         people = SocialForceCrowd(starts + shift, goals + shift, grid=grid, rng=rng,
                                   sees_robot=kind == "social")
         return Scene(grid, np.array([0.0, -4.0]) + shift, np.array([0.0, 4.0]) + shift, people, CIRCLE_TIME_S)
+    if name.startswith("corridor_"):
+        n = int(name.split("_")[-1])
+        height = CORRIDOR_W_M + 4.0
+        y0, y1 = 2.0, 2.0 + CORRIDOR_W_M
+        grid = grid_from_rectangles(CORRIDOR_L_M, height, 0.05,
+                                    [(0.0, 0.0, CORRIDOR_L_M, y0), (0.0, y1, CORRIDOR_L_M, height)],
+                                    wall_thickness_m=0.1)
+        mid = 0.5 * (y0 + y1)
+        xs = CORRIDOR_L_M - 1.5 - np.cumsum(np.r_[0.0, rng.uniform(1.5, 3.0, n - 1)])
+        ys = mid + rng.uniform(-0.3, 0.3, n)
+        people = SocialForceCrowd(np.stack([xs, ys], 1), np.stack([np.full(n, 0.6), ys], 1), grid=grid,
+                                  rng=rng, v0_mps=rng.uniform(1.0, 1.4, n))
+        return Scene(grid, np.array([1.0, mid]), np.array([CORRIDOR_L_M - 1.0, mid]), people, 60.0)
     scene_name = name.removeprefix("replay_")
     tracks = _TRACKS.get(scene_name)
     if tracks is None:
@@ -161,7 +182,10 @@ def run(name: str, planner_name: str, seed: int) -> EpisodeResult:
         planner, kind = StraightLine(sc.goal), LocalPlannerKind.FOLLOWER
     else:
         raise ValueError(planner_name)
-    nav = PathNavigator(replace(NAV, planner=kind, robot_radius_m=R_ROBOT), rng)
+    nav_prm = replace(NAV, planner=kind, robot_radius_m=R_ROBOT)
+    if planner_name in ("vfh", "straight"):  # the literature baselines as they are: no on-board additions
+        nav_prm = replace(nav_prm, rotate_in_place_rad=None)
+    nav = PathNavigator(nav_prm, rng)
     cfg = EpisodeConfig(goal_xy_m=(float(sc.goal[0]), float(sc.goal[1])), max_time_s=sc.max_time_s,
                         plan_every=PLAN_EVERY, stop_on_collision=True, people_from_scan_range_m=5.5)
     return run_episode(world, planner, nav, cfg)
@@ -214,8 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lambda-obstacle", type=float, default=NAV.pfmpepc.lambda_obstacle)
     ap.add_argument("--no-evade", action="store_true",
                     help="PF-MPEPC brakes whenever every candidate is likely to collide (evade_min_s None)")
+    ap.add_argument("--no-rotate", action="store_true",
+                    help="never turn on the spot towards a local goal behind (rotate_in_place_rad None)")
     args = ap.parse_args(argv)
     NAV = replace(NAV, lookahead_m=args.lookahead,
+                  rotate_in_place_rad=None if args.no_rotate else NAV.rotate_in_place_rad,
                   pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle,
                                   evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s))
     scenarios = [s for s in args.scenarios.split(",") if s]

@@ -11,6 +11,9 @@ left the 270 deg field of view is still known for a moment) and, optionally, fro
 robot tracks, predicted at constant velocity over the controller horizon. The obstacle memory is what
 the recovery behaviours clear (:meth:`PathNavigator.clear_obstacles`).
 
+A local goal of a complete path far behind the robot's heading is turned to on the spot before the local
+planner takes over again (``NavigationParams.rotate_in_place_rad``).
+
 Pure: numpy and the controller cores only; randomness from the ``rng`` given; no I/O.
 """
 
@@ -92,12 +95,29 @@ class NavigationParams:
     costmap_2d-like: 0.55 m, cost_scaling_factor 10); None: the controller's own rolling costmap."""
     time_budget_s: float | None = None
     """Deadline of one PF-MPEPC cycle (None: fixed budget, result a pure function of the inputs)."""
+    rotate_in_place_rad: float | None = math.radians(100.0)
+    """Local goal of a complete path farther off the heading than this: PF-MPEPC and VFH+ give way to a
+    turn on the spot towards it, until it is within ``rotate_until_rad`` (Nav2's rotation shim). Their
+    searches only look ahead of the robot (PF-MPEPC: |alpha| <= pi/2, §8.6), so with the path behind
+    and a wall and a person in front they dither; a disc turning on the spot sweeps no new ground.
+    Not after a partial path (its end flips sides as people move). None: never."""
+    rotate_until_rad: float = math.radians(30.0)
+    rotate_on_path_m: float = 0.3
+    """Only while the robot is this close to the path: farther off it, the local planner is going round
+    something on the path (a waypoint path through a pillar, a person) and keeps control."""
+    rotate_clear_m: float = 2.0
+    """No turn on the spot while a tracked person walking faster than 0.3 m/s is this close: among moving
+    people the local planner, which predicts them, keeps control (a standing person does not count)."""
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0.0 or not self.goal_tolerance_m > 0.0:
             raise ValueError("lookahead_m and goal_tolerance_m must be > 0")
         if self.memory_scans < 1:
             raise ValueError("memory_scans must be >= 1")
+        if self.rotate_in_place_rad is not None and not (
+                0.0 < self.rotate_until_rad < self.rotate_in_place_rad <= math.pi):
+            raise ValueError("rotate_in_place_rad must be in (rotate_until_rad, pi], rotate_until_rad > 0; "
+                             f"got {self.rotate_in_place_rad} and {self.rotate_until_rad}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,6 +175,7 @@ class PathNavigator:
         self._vfh_state: VFHState | None = None
         self.reached = False
         self.final = True
+        self._turning = False
 
     # ------------------------------------------------------------------ path
     def set_path(self, path_xy_m: Any, path_id: str | None = None,
@@ -175,6 +196,7 @@ class PathNavigator:
 
     def clear_path(self) -> None:
         """Stop following (no path)."""
+        self._turning = False
         self.path_xy_m = np.zeros((0, 2))
         self.path_id = None
         self.reached = False
@@ -239,13 +261,30 @@ class PathNavigator:
         if self.goal_theta_rad is not None and math.hypot(gx - end[0], gy - end[1]) < 1e-9:
             gth = self.goal_theta_rad
         goal = (gx, gy, gth)
-        ppl = None
+        p_near = v_near = np.zeros((0, 2))
         if people_xy_m is not None:
             p = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
             v = (np.zeros_like(p) if people_vel_mps is None
                  else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
             near = np.hypot(p[:, 0] - pose[0], p[:, 1] - pose[1]) <= prm.sensing_range_m
-            ppl = predict_people(p[near], v[near], self._pf.horizon_steps, self._pf.dt_s)
+            p_near, v_near = p[near], v[near]
+        start_turn = prm.rotate_in_place_rad
+        if start_turn is not None and prm.planner is not LocalPlannerKind.FOLLOWER and self.final:
+            err = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
+            err = math.atan2(math.sin(err), math.cos(err))
+            walking = np.hypot(v_near[:, 0], v_near[:, 1]) > 0.3
+            close = np.hypot(p_near[:, 0] - pose[0], p_near[:, 1] - pose[1]) < prm.rotate_clear_m
+            px, py, _ = local_goal_on_path(self.path_xy_m, pose[:2], 0.0)  # the robot's projection
+            self._turning = (abs(err) > (prm.rotate_until_rad if self._turning else start_turn)
+                             and math.hypot(px - pose[0], py - pose[1]) <= prm.rotate_on_path_m
+                             and not (walking & close).any())
+            if self._turning:
+                w_max = (self._pf if prm.planner is LocalPlannerKind.PFMPEPC else self._vfh).w_max_radps
+                self._warm = None
+                return NavStep((0.0, max(-w_max, min(w_max, 1.5 * err))), NavState.FOLLOWING, goal, here)
+        ppl = None
+        if people_xy_m is not None:
+            ppl = predict_people(p_near, v_near, self._pf.horizon_steps, self._pf.dt_s)
         pts = self.obstacle_points()
         costmap = None
         if prm.planner is LocalPlannerKind.PFMPEPC and prm.costmap is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -228,3 +229,37 @@ def test_boxed_in_robot_runs_the_recovery_sequence_in_order_then_blocked() -> No
     assert heading.max() - heading.min() > 2 * 2 * math.pi - 0.5  # two full turns in place
     assert np.hypot(*(res.poses[:, :2] - res.poses[0, :2]).T).max() < 0.1  # never pushed into people
     assert world.collision_count == 0
+
+
+def _corridor(width_m: float = 1.8, length_m: float = 10.0) -> OccupancyGrid:
+    """A corridor ``width_m`` wide along x, its axis at y = 2 + width/2, walls 2 m thick either side."""
+    height = width_m + 4.0
+    return grid_from_rectangles(length_m, height, 0.05,
+                                [(0.0, 0.0, length_m, 2.0), (0.0, 2.0 + width_m, length_m, height)],
+                                wall_thickness_m=0.1)
+
+
+@pytest.mark.parametrize("turn", [True, False])
+def test_facing_a_person_next_to_a_wall_with_the_path_behind_the_robot_turns_on_the_spot(turn: bool) -> None:
+    """The robot 0.1 m from a corridor wall, a person standing 0.2 m in front of it, the route behind it.
+    PF-MPEPC only searches ahead of the robot, and ahead are the wall and the person: without the turn on
+    the spot it dithers until the time limit; with it the robot turns and drives off."""
+    grid = _corridor()
+    people = SocialForceCrowd(np.array([[0.9, 3.0]]), np.array([[0.9, 3.0]]), grid=grid,
+                              rng=np.random.default_rng(0))  # stands where it is
+    world = RobotWorld(grid, DiffDriveBase(Pose2D(1.2, 2.35, 3.0)), Lidar(LIDAR), np.random.default_rng(1),
+                       people=people, robot_radius_m=R_ROBOT)
+    goal = np.array([6.0, 2.9])
+    planner = DynamicPlanner(grid, goal, replace(PLANNER, robot_radius_m=0.3), np.random.default_rng(3))
+    prm = NavigationParams(robot_radius_m=R_ROBOT, pfmpepc=FAST,
+                           rotate_in_place_rad=math.radians(100.0) if turn else None)
+    res = run_episode(world, planner, PathNavigator(prm, np.random.default_rng(4)),
+                      EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=40.0))
+    assert world.collision_count == 0
+    assert _wall_distance(grid, res.poses[:, :2]).min() > R_ROBOT
+    if turn:
+        assert res.outcome == "success", res.recoveries
+        assert res.time_s < 30.0  # 4.8 m at 0.4 m/s plus a half turn at 0.5 rad/s: 18 s
+    else:
+        assert res.outcome == "timeout"
+
