@@ -27,7 +27,7 @@ path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
 Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh]``.
-The default (3 seeds, everything) takes about 8 minutes on the shared 2-core machine.
+The default (3 seeds, everything) takes about 12 minutes on one core of the shared 2-core machine.
 """
 
 from __future__ import annotations
