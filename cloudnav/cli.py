@@ -46,6 +46,8 @@ def _setup_logging(verbose: bool = False) -> None:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    if not verbose:  # one line per HTTP request (the demo errands poll every 2 s) drowns the console
+        logging.getLogger("httpx").setLevel(logging.WARNING)
 
 
 def _run_until_signal(target: threading.Thread, stop: threading.Event) -> None:
