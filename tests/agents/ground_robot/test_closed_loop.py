@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -250,11 +249,13 @@ def test_facing_a_person_next_to_a_wall_with_the_path_behind_the_robot_turns_on_
     world = RobotWorld(grid, DiffDriveBase(Pose2D(1.2, 2.35, 3.0)), Lidar(LIDAR), np.random.default_rng(1),
                        people=people, robot_radius_m=R_ROBOT)
     goal = np.array([6.0, 2.9])
-    planner = DynamicPlanner(grid, goal, replace(PLANNER, robot_radius_m=0.3), np.random.default_rng(3))
+    # a fixed path from beside the robot along the corridor (no OMPL: the episode does not depend on what
+    # the process planned before)
+    path = np.stack([np.linspace(1.2, goal[0], 49), np.linspace(2.5, goal[1], 49)], 1)
     prm = NavigationParams(robot_radius_m=R_ROBOT, pfmpepc=FAST,
                            rotate_in_place_rad=math.radians(100.0) if turn else None)
-    res = run_episode(world, planner, PathNavigator(prm, np.random.default_rng(4)),
-                      EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=40.0))
+    res = run_episode(world, None, PathNavigator(prm, np.random.default_rng(4)),
+                      EpisodeConfig(goal_xy_m=tuple(goal), max_time_s=40.0), fixed_path_xy_m=path)
     assert world.collision_count == 0
     assert _wall_distance(grid, res.poses[:, :2]).min() > R_ROBOT
     if turn:
