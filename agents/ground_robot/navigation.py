@@ -272,16 +272,19 @@ class PathNavigator:
         if start_turn is not None and prm.planner is not LocalPlannerKind.FOLLOWER and self.final:
             err = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
             err = math.atan2(math.sin(err), math.cos(err))
-            walking = np.hypot(v_near[:, 0], v_near[:, 1]) > 0.3
-            close = np.hypot(p_near[:, 0] - pose[0], p_near[:, 1] - pose[1]) < prm.rotate_clear_m
-            px, py, _ = local_goal_on_path(self.path_xy_m, pose[:2], 0.0)  # the robot's projection
-            self._turning = (abs(err) > (prm.rotate_until_rad if self._turning else start_turn)
-                             and math.hypot(px - pose[0], py - pose[1]) <= prm.rotate_on_path_m
-                             and not (walking & close).any())
-            if self._turning:
+            turn = abs(err) > (prm.rotate_until_rad if self._turning else start_turn)
+            if turn:  # the rest only when the heading calls for a turn (most cycles it does not)
+                walking = np.hypot(v_near[:, 0], v_near[:, 1]) > 0.3
+                close = np.hypot(p_near[:, 0] - pose[0], p_near[:, 1] - pose[1]) < prm.rotate_clear_m
+                px, py, _ = local_goal_on_path(self.path_xy_m, pose[:2], 0.0)  # the robot's projection
+                turn = (math.hypot(px - pose[0], py - pose[1]) <= prm.rotate_on_path_m
+                        and not (walking & close).any())
+            self._turning = turn
+            if turn:
                 w_max = (self._pf if prm.planner is LocalPlannerKind.PFMPEPC else self._vfh).w_max_radps
+                w = max(-w_max, min(w_max, prm.follower.k_heading * err))  # the follower's heading gain
                 self._warm = None
-                return NavStep((0.0, max(-w_max, min(w_max, 1.5 * err))), NavState.FOLLOWING, goal, here)
+                return NavStep((0.0, w), NavState.FOLLOWING, goal, here)
         ppl = None
         if people_xy_m is not None:
             ppl = predict_people(p_near, v_near, self._pf.horizon_steps, self._pf.dt_s)
