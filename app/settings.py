@@ -10,6 +10,8 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from app.resources import default_datasets_dir
+
 
 class Settings(BaseSettings):
     """Everything the cloud processes (API, workers) need to find each other."""
@@ -17,6 +19,9 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="CLOUDNAV_", extra="ignore")
 
     data_dir: Path = Field(default=Path(".cloudnav"), description="where the SQLite store and results live")
+    datasets_dir: Path | None = Field(
+        default=None, description="folder of the third-party data sets; default: the carried copy (data/)"
+    )
     database_url: str | None = Field(
         default=None, description="SQLAlchemy URL; default: SQLite under data_dir"
     )
@@ -43,6 +48,10 @@ class Settings(BaseSettings):
     bootstrap_token: str | None = Field(
         default=None, description="an operator token created at start if absent"
     )
+
+    def resolved_datasets_dir(self) -> Path:
+        """``datasets_dir``, else the data sets carried by the checkout or the installed package."""
+        return self.datasets_dir if self.datasets_dir is not None else default_datasets_dir()
 
     def resolved_database_url(self) -> str:
         """The store URL: ``database_url`` or a SQLite file under ``data_dir``."""

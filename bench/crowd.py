@@ -49,6 +49,7 @@ from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, P
 from agents.ground_robot.simloop import EpisodeConfig, EpisodeResult, StraightLine, run_episode  # noqa: E402
 from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
 from app.navigation.dynamic.reference import ReplanEveryLoop  # noqa: E402
+from app.resources import default_datasets_dir  # noqa: E402
 from sim.robot import (  # noqa: E402
     DiffDriveBase,
     Lidar,
@@ -65,7 +66,7 @@ from sim.robot import (  # noqa: E402
 )
 from sim.world_driver import REPLAY_SCENES  # noqa: E402
 
-DATA = REPO.parent / "shared" / "data" / "pedestrians"
+DATA = default_datasets_dir() / "pedestrians"
 R_ROBOT = 0.25
 PLAN_EVERY = 4  # world steps (0.1 s) per global-planner loop: 2.5 Hz
 CIRCLE_TIME_S = 45.0  # CrowdNav's 25 s is for a 1 m/s robot; at 0.4 m/s the 8 m take 20 s: allow 2.25x
@@ -77,6 +78,9 @@ SCENARIOS = (
     "corridor_social_1", "corridor_social_3",
     "replay_zara01", "replay_zara02", "replay_hotel", "replay_students003",
 )
+#: the scenarios whose data is here (the ETH ``hotel`` replay needs a copy of your own: not carried)
+AVAILABLE = tuple(s for s in SCENARIOS if not s.startswith("replay_")
+                  or (DATA / REPLAY_SCENES[s.removeprefix("replay_")]).is_file())
 
 
 @dataclass
@@ -232,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--scenarios", default=",".join(AVAILABLE))
     ap.add_argument("--planners", default=",".join(PLANNERS))
     ap.add_argument("--lookahead", type=float, default=NAV.lookahead_m, help="local goal distance (m)")
     ap.add_argument("--lambda-obstacle", type=float, default=NAV.pfmpepc.lambda_obstacle)

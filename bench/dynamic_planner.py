@@ -29,9 +29,10 @@ from crowd_world import CrowdWorld, free_points  # noqa: E402
 from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
 from app.navigation.dynamic.postprocess import interpolate  # noqa: E402
 from app.navigation.dynamic.reference import ReplanEveryLoop  # noqa: E402
+from app.resources import default_datasets_dir  # noqa: E402
 from sim.robot.maps import load_map  # noqa: E402
 
-DATA = ROOT.parent / "shared" / "data" / "maps"
+DATA = default_datasets_dir() / "maps"
 
 
 def _change(old: np.ndarray, new: np.ndarray) -> float:

@@ -7,7 +7,7 @@ Run from the repository root::
     .venv/bin/python bench/planning.py --quick    # fewer pairs / trials
     .venv/bin/python bench/planning.py --risk-npy my_map.npy --cell-m 5   # a real risk map (R per hour)
 
-Maps: Moving AI street maps (Berlin, Boston; ``../shared/data/movingai``) with a synthetic risk field on
+Maps: Moving AI street maps (Berlin, Boston; ``data/movingai``) with a synthetic risk field on
 their passable cells (buildings = no-fly). The loader is pluggable (:data:`RiskLoader`): a real risk map
 from the risk-map engine can replace the synthetic field. Timings are wall-clock on a shared 2-core box;
 the ratios (measured side by side on the same input) are what matters.
@@ -34,8 +34,9 @@ from app.navigation.contract import PlanningProblem, risk_cost_grid  # noqa: E40
 from app.navigation.exceptions import NavigationError, NoPathFound  # noqa: E402
 from app.navigation.grid import build_csgraph, grid_search, parse_movingai_map, reference_search  # noqa: E402
 from app.navigation.riskastar import riskastar  # noqa: E402
+from app.resources import default_datasets_dir  # noqa: E402
 
-DATA = REPO.parent / "shared" / "data" / "movingai"
+DATA = default_datasets_dir() / "movingai"
 ELOS = 1e-6
 CELL_M = 5.0
 

@@ -34,6 +34,7 @@ from app.navigation.risk_integral import (  # noqa: E402
     segments_risk_integral,
 )
 from app.navigation.riskrrtx import RiskRRTX  # noqa: E402
+from app.resources import default_datasets_dir  # noqa: E402
 
 SPEED = 15.0
 CELL = 5.0
@@ -46,7 +47,7 @@ def smooth_risk(shape: tuple[int, int], seed: int) -> np.ndarray:
 
 
 def load_street(seed: int) -> tuple[np.ndarray, GridGeometry]:
-    path = ROOT.parent / "shared" / "data" / "movingai" / "street" / "Berlin_0_512.map"
+    path = default_datasets_dir() / "movingai" / "street" / "Berlin_0_512.map"
     lines = path.read_text().replace("\r", "").split("\n")
     h = int(lines[1].split()[1])
     grid = np.array([list(r) for r in lines[4:4 + h]])

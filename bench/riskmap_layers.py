@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,10 +19,11 @@ import shapely
 from app.mapdata.demo import HELSINKI_BBOX, helsinki_layers, milan_layers
 from app.mapdata.osm import read_osm_pbf
 from app.mapdata.population import population_from_raster, read_raster
+from app.resources import default_datasets_dir
 from app.riskmap.geometry import MapGeometry
 from app.riskmap.layers import polygon_cell_overlaps, polygon_cell_overlaps_reference
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+DATA = default_datasets_dir()
 
 
 def best_of(fn: Callable[[], Any], n: int = 3) -> tuple[float, Any]:

@@ -34,11 +34,12 @@ from agents.ground_robot.control import LocalPlanProblem, PFMPEPCParams, local_g
 from agents.ground_robot.control.reference import reference_plan  # noqa: E402
 from agents.ground_robot.navigation import NavigationParams, PathNavigator, predict_people  # noqa: E402
 from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
+from app.resources import default_datasets_dir  # noqa: E402
 from protocol import LinkState, encode  # noqa: E402
 from sim.robot import Pose2D  # noqa: E402
 from sim.world_driver import WorldDriver, build_world  # noqa: E402
 
-MAP = REPO.parent / "shared" / "data" / "maps" / "g4s_office" / "g4s_y2.yaml"
+MAP = default_datasets_dir() / "maps" / "g4s_office" / "g4s_y2.yaml"
 
 
 def rate(fn: Any, reps: int) -> float:

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
+from app.resources import default_datasets_dir
 from sim.robot.base import DiffDriveBase, Pose2D
 from sim.robot.lidar import Lidar, cast_rays_grid, cast_rays_grid_reference
 from sim.robot.localisation import ScanMatchParams
@@ -24,7 +24,7 @@ from sim.robot.social_force import (
 )
 from sim.robot.world import RobotWorld
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+DATA = default_datasets_dir()
 
 
 def _time(fn, repeat: int) -> float:

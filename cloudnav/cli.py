@@ -181,7 +181,9 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
         map_path = Path(args.map)
         if not map_path.is_file():
             raise CliError(f"--map: no such map yaml: {map_path}")
-        data_dir = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pedestrians"
+        from app.settings import Settings
+
+        data_dir = Settings().resolved_datasets_dir() / "pedestrians"
         try:
             world = build_world(map_path, Pose2D(x, y, th), args.people, seed=args.seed, data_dir=data_dir)
         except (ValueError, OSError) as exc:
@@ -284,6 +286,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     import httpx
 
     from app.api.auth import new_token
+    from app.settings import Settings
     from cloudnav.services import free_port, redis_answers, start_embedded_redis
     from cloudnav.supervisor import ProcessSpec, Supervisor
 
@@ -383,8 +386,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             for j in range(args.robots):
                 rid = f"robot-{j + 1}"
                 # the real G4S office map (STRANDS), free start poses in its corridor, a few walking people
-                office = Path(__file__).resolve().parents[1].parent / "shared/data/maps/g4s_office"
-                office = office / "g4s_y2.yaml"
+                office = Settings().resolved_datasets_dir() / "maps" / "g4s_office" / "g4s_y2.yaml"
                 rx, ry = OFFICE_ERRANDS[j % len(OFFICE_ERRANDS)]
                 sup.start(
                     ProcessSpec(

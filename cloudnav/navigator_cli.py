@@ -63,7 +63,7 @@ def register(sub: Any) -> None:
     p.add_argument("--cloud", default=None, help="Zenoh router endpoint (default $CLOUDNAV_ZENOH_LISTEN)")
     p.add_argument("--rate", type=float, default=None, help="planner loop rate, Hz (>= 2; default 5)")
     p.add_argument("--maps-dir", default=None,
-                   help="folder of map_server maps (default $CLOUDNAV_MAPS_DIR or the shared data maps)")
+                   help="folder of map_server maps (default $CLOUDNAV_MAPS_DIR or the carried data/maps)")
     p.add_argument("--robot-radius", type=float, default=0.3, help="robot radius, m (default 0.3)")
     p.add_argument("--seed", type=int, default=None, help="seed of the planners' randomness")
     p.set_defaults(func=cmd_navigator)

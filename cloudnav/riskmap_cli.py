@@ -8,7 +8,7 @@ built from the options (or read with ``--request`` as the API's JSON body) goes 
 Examples::
 
     cloudnav riskmap --bbox 9.18,45.46,9.20,45.47 --aircraft phantom4 \\
-        --population census:../shared/data/population/milan_istat2021_500m.geojson --out milan-p4
+        --population census:data/population/milan_istat2021_500m.geojson --out milan-p4
     cloudnav riskmap --bbox 24.94,60.165,24.95,60.172 --aircraft evo --buildings osm:helsinki_osm \\
         --population osm --demo-zones helsinki --out helsinki-evo
 """
@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.settings import Settings
 from cloudnav.cli import CliError
 
 __all__ = ["build_request", "cmd_riskmap", "register"]
@@ -145,7 +146,7 @@ def cmd_riskmap(args: argparse.Namespace) -> int:
     from app.riskjobs.schema import JobLimits, validate_request
     from app.riskmap import MapInputError, PhysicsInputError
 
-    data_dir = Path(args.data).expanduser() if args.data else None
+    data_dir = Path(args.data).expanduser() if args.data else Settings().resolved_datasets_dir()
     body = build_request(args)
     out = Path(args.out)
     try:
@@ -162,9 +163,7 @@ def cmd_riskmap(args: argparse.Namespace) -> int:
                 state["pct"] += step
                 bar.update(step)
 
-            from app.mapdata.demo import default_data_dir
-
-            stored = compute_map(spec, data_dir or default_data_dir(), progress)
+            stored = compute_map(spec, data_dir, progress)
             progress(97.0, "writing")
             meta = write_version_files(out, stored)
             progress(100.0, "done")
@@ -233,6 +232,7 @@ def register(sub: Any) -> None:
     p.add_argument("--samples", type=int, default=100_000, help="Monte Carlo samples per event")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--label", default="")
-    p.add_argument("--data", default=None, help="folder of the named datasets (default ../shared/data)")
+    p.add_argument("--data", default=None,
+                   help="folder of the named datasets (default $CLOUDNAV_DATASETS_DIR or the carried data/)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_riskmap)

@@ -42,13 +42,16 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+#: Replay scene -> file under the pedestrians folder. The UCY scenes are carried (``data/pedestrians``);
+#: the ETH ones (no licence stated by their authors) are read from a copy of your own at these paths.
 REPLAY_SCENES: dict[str, str] = {
-    "zara01": "eth_ucy/crowds_zara01.txt",
-    "zara02": "eth_ucy/crowds_zara02.txt",
+    "zara01": "ucy/crowds_zara01.txt",
+    "zara02": "ucy/crowds_zara02.txt",
+    "zara03": "ucy/crowds_zara03.txt",
+    "students003": "ucy/students003.txt",
+    "students001": "ucy/students001.txt",
     "hotel": "eth_ucy/biwi_hotel.txt",
-    "students003": "eth_ucy/students003.txt",
-    "students001": "eth_ucy/students001.txt",
-    "eth": "ewap_original/seq_eth/obsmat.txt",  # the README's ETH pitfall: not eth_ucy/biwi_eth.txt
+    "eth": "ewap_original/seq_eth/obsmat.txt",  # ETH's time-step pitfall: not eth_ucy/biwi_eth.txt
 }
 
 
@@ -267,7 +270,7 @@ def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: 
     ``people``: ``none``; ``social:<n>`` n social-force people starting at least 1.5 m from the robot and
     walking from one random free place to the next (:class:`WanderingCrowd`); ``replay:<scene>`` a scene
     of :data:`REPLAY_SCENES` whose data centre is placed on
-    the robot's free region centre (``data_dir`` is the shared pedestrians folder).
+    the robot's free region centre (``data_dir`` is the pedestrians folder of the data sets).
     """
     grid = load_map(map_yaml)
     rng = np.random.default_rng(seed)
@@ -288,8 +291,11 @@ def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: 
         if arg not in REPLAY_SCENES:
             raise ValueError(f"unknown replay scene {arg!r}; known: {sorted(REPLAY_SCENES)}")
         if data_dir is None:
-            raise ValueError("replay people need data_dir (the shared pedestrians folder)")
-        tracks = load_pedestrians(Path(data_dir) / REPLAY_SCENES[arg])
+            raise ValueError("replay people need data_dir (the pedestrians folder of the data sets)")
+        path = Path(data_dir) / REPLAY_SCENES[arg]
+        if not path.is_file():
+            raise ValueError(f"replay scene {arg!r} needs {path}, which is not there (ETH is not carried)")
+        tracks = load_pedestrians(path)
         centre = tracks.xy_m.mean(axis=0)
         tf = RigidTransform2D.placing((float(centre[0]), float(centre[1])), (pose.x_m, pose.y_m))
         crowd = PedestrianReplay(tracks, tf)

@@ -1,4 +1,4 @@
-"""Shared fixtures: where the third-party data lives (``../shared/data`` beside the checkout)."""
+"""Shared fixtures: the third-party data sets carried by the repository (``data/``)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
+from app.resources import default_datasets_dir
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """Path of the read-only third-party data folder; skips nothing: the data is part of the workplace."""
-    assert SHARED_DATA.is_dir(), f"third-party data not found at {SHARED_DATA}"
-    return SHARED_DATA
+def datasets() -> Path:
+    """The carried data folder (``data/`` of the checkout, one folder per source)."""
+    return default_datasets_dir()

@@ -11,7 +11,6 @@ whose heartbeat went stale (:data:`STALE_AFTER_S`), so a job survives a lost mes
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
 from dataclasses import replace
@@ -37,7 +36,7 @@ FRESH_HEARTBEAT_S = 5.0
 MAX_RETRIES = 120
 
 
-class RetryLater(Exception):  # noqa: N818
+class RetryLater(Exception):
     """This delivery cannot run the job now (unknown here, or a live worker has it): retry later."""
 
     def __init__(self, reason: str, countdown_s: float) -> None:
@@ -46,14 +45,6 @@ class RetryLater(Exception):  # noqa: N818
 
 
 PROGRESS_MIN_INTERVAL_S = 0.2
-
-
-def shared_data_dir() -> Path:
-    """The third-party data folder (``CLOUDNAV_SHARED_DATA_DIR``, else ``<repo>/../shared/data``)."""
-    from app.mapdata.demo import default_data_dir
-
-    env = os.environ.get("CLOUDNAV_SHARED_DATA_DIR")
-    return Path(env) if env else default_data_dir()
 
 
 def stats_summary(stats: dict[str, Any]) -> dict[str, Any]:
@@ -112,12 +103,14 @@ def run_job(job_id: str, settings: Settings) -> str:
             raise RetryLater(f"job {job_id} is running on a live worker", FRESH_HEARTBEAT_S)
         started = claimed[0]
         attempt = started.attempt
-        return _compute(job_id, started, attempt, jobs, repo)
+        return _compute(job_id, started, attempt, jobs, repo, settings.resolved_datasets_dir())
     finally:
         store.close()
 
 
-def _compute(job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo: RiskMapRepository) -> str:
+def _compute(
+    job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo: RiskMapRepository, datasets: Path
+) -> str:
     from app.riskjobs.build import compute_map
     from app.riskjobs.exceptions import InvalidJobRequest
     from app.riskmap import MapInputError, PhysicsInputError
@@ -159,9 +152,9 @@ def _compute(job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo
     hb.start()
     try:
         try:
-            spec = validate_request(job.request, JobLimits.from_env(), data_dir=shared_data_dir())
+            spec = validate_request(job.request, JobLimits.from_env(), data_dir=datasets)
             previous = repo.load(spec.base_version) if spec.base_version else None
-            stored = compute_map(spec, shared_data_dir(), progress, previous)
+            stored = compute_map(spec, datasets, progress, previous)
             progress(96.0, "writing")
             repo.save(stored)
         except KeyError as exc:

@@ -19,7 +19,7 @@ class AutopilotError(Exception):
     """Base class of every error raised by :class:`agents.uav.autopilot.Autopilot`."""
 
 
-class AutopilotTimeout(AutopilotError):  # noqa: N818 - names fixed by the agent interface
+class AutopilotTimeout(AutopilotError):
     """No autopilot heartbeat arrived within the connect timeout.
 
     Parameters
@@ -36,11 +36,11 @@ class AutopilotTimeout(AutopilotError):  # noqa: N818 - names fixed by the agent
         self.timeout_s = timeout_s
 
 
-class NotConnected(AutopilotError):  # noqa: N818 - names fixed by the agent interface
+class NotConnected(AutopilotError):
     """The client is not connected (``connect()`` not called yet, failed, or ``close()`` was called)."""
 
 
-class CommandRejected(AutopilotError):  # noqa: N818 - names fixed by the agent interface
+class CommandRejected(AutopilotError):
     """The autopilot answered a COMMAND_LONG with a result other than MAV_RESULT_ACCEPTED.
 
     Parameters
@@ -57,7 +57,7 @@ class CommandRejected(AutopilotError):  # noqa: N818 - names fixed by the agent 
         self.result_name = result_name
 
 
-class CommandTimeout(AutopilotError):  # noqa: N818 - names fixed by the agent interface
+class CommandTimeout(AutopilotError):
     """No COMMAND_ACK for a command arrived within its timeout (after retransmissions).
 
     Parameters

@@ -6,7 +6,6 @@ import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.responses import RedirectResponse
@@ -15,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 from app.api.auth import Role, authenticate, issue_token
 from app.api.metrics import Metrics
 from app.fleet.service import FleetService
+from app.resources import web_dir
 from app.settings import Settings
 from app.store import Store
 from workers.celery_app import create_celery
@@ -23,7 +23,8 @@ log = logging.getLogger(__name__)
 
 BOOTSTRAP_NAME = "bootstrap operator"
 
-WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+#: The pages served by the API, one folder of ``web/`` each (shared assets under ``/static``).
+PAGES = ("dashboard", "riskmap", "plans", "robots")
 
 # Route modules, each exposing ``router``; a capability adds its module here.
 ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet", "app.api.routes.riskmaps"]
@@ -72,12 +73,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     for module in ROUTE_MODULES:
         app.include_router(importlib.import_module(module).router)
-    if WEB_DIR.is_dir():
-        app.mount("/dashboard", StaticFiles(directory=WEB_DIR / "dashboard", html=True), name="dashboard")
-        app.mount("/riskmap", StaticFiles(directory=WEB_DIR / "riskmap", html=True), name="riskmap")
-        app.mount("/plans", StaticFiles(directory=WEB_DIR / "plans", html=True), name="plans")
-        app.mount("/robots", StaticFiles(directory=WEB_DIR / "robots", html=True), name="robots")
-        app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
+    web = web_dir()
+    for page in PAGES:
+        app.mount(f"/{page}", StaticFiles(directory=web / page, html=True), name=page)
+    app.mount("/static", StaticFiles(directory=web / "static"), name="static")
 
     @app.get("/", include_in_schema=False)
     def root() -> RedirectResponse:

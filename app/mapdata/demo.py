@@ -1,4 +1,4 @@
-"""Two ready-made demo areas built from the real data in ``../shared/data``.
+"""Two ready-made demo areas built from the real data carried in ``data/`` (:mod:`app.resources`).
 
 * :func:`helsinki_layers`: central Helsinki (OSM extract ~1 x 1.66 km): obstacles and sheltering
   from OSM buildings / land use / trees, population estimated from the buildings (dasymetric),
@@ -23,6 +23,7 @@ import shapely
 
 from app.mapdata.osm import osm_layers, read_osm_geojson_dir, read_osm_pbf
 from app.mapdata.population import population_from_census, read_census_grid
+from app.resources import default_datasets_dir
 from app.riskmap.exceptions import MapInputError
 from app.riskmap.geometry import MapGeometry
 from app.riskmap.layers import (
@@ -40,7 +41,6 @@ from app.riskmap.layers import (
 __all__ = [
     "HELSINKI_BBOX",
     "MILAN_BBOX",
-    "default_data_dir",
     "demo_antennas",
     "helsinki_layers",
     "helsinki_no_fly_zones",
@@ -52,11 +52,6 @@ __all__ = [
 HELSINKI_BBOX = (24.93518, 60.16416, 24.95341, 60.17911)
 #: 4.05 x 3.52 km centred on Milan's Duomo (45.4642 N, 9.1900 E).
 MILAN_BBOX = (9.16405, 45.44836, 9.21595, 45.48004)
-
-
-def default_data_dir() -> Path:
-    """``<repo>/../shared/data``: where the third-party data lives."""
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
 def _box_zone(ident: str, name: str, lon0: float, lat0: float, lon1: float, lat1: float) -> AirspaceZone:
@@ -125,7 +120,7 @@ def helsinki_layers(
     default: :func:`demo_antennas` (600 m grid). Population: residents and workplace occupants from
     the buildings, combined for local ``hour`` with :data:`DEFAULT_DAY_PROFILE`.
     """
-    d = Path(data_dir) if data_dir is not None else default_data_dir()
+    d = Path(data_dir) if data_dir is not None else default_datasets_dir()
     g = MapGeometry.from_wgs84_bbox(*HELSINKI_BBOX, cell_size_m, max_cells=max_cells)
     if source == "pbf":
         feats = read_osm_pbf(d / "osm" / "Helsinki.osm.pbf")
@@ -177,7 +172,7 @@ def milan_layers(
     of :data:`DEFAULT_DAY_PROFILE` (no workplace data for Milan). ``zones`` default:
     :func:`milan_no_fly_zones`; ``antennas`` default: :func:`demo_antennas` (1200 m grid).
     """
-    d = Path(data_dir) if data_dir is not None else default_data_dir()
+    d = Path(data_dir) if data_dir is not None else default_datasets_dir()
     g = MapGeometry.from_wgs84_bbox(*bbox, cell_size_m, max_cells=max_cells)
     census = read_census_grid(d / "population" / "milan_istat2021_500m.geojson")
     D = population_from_census(g, census)

@@ -47,7 +47,7 @@ class NavigationError(Exception):
     status: PlanStatus = PlanStatus.NO_PATH
 
 
-class StartBlocked(NavigationError):  # noqa: N818 (names fixed by the contract)
+class StartBlocked(NavigationError):
     """The start cell is forbidden (r_c = 1, risk >= ELOS, or marked -1)."""
 
     status = PlanStatus.START_BLOCKED
@@ -57,7 +57,7 @@ class StartBlocked(NavigationError):  # noqa: N818 (names fixed by the contract)
         super().__init__(f"start cell {self.cell} is forbidden")
 
 
-class GoalBlocked(NavigationError):  # noqa: N818 (names fixed by the contract)
+class GoalBlocked(NavigationError):
     """The goal cell is forbidden (r_c = 1, risk >= ELOS, or marked -1)."""
 
     status = PlanStatus.GOAL_BLOCKED
@@ -67,7 +67,7 @@ class GoalBlocked(NavigationError):  # noqa: N818 (names fixed by the contract)
         super().__init__(f"goal cell {self.cell} is forbidden")
 
 
-class OutsideMap(NavigationError):  # noqa: N818 (names fixed by the contract)
+class OutsideMap(NavigationError):
     """The start or the goal (``which``) lies outside the risk grid."""
 
     status = PlanStatus.OUTSIDE_MAP
@@ -81,7 +81,7 @@ class OutsideMap(NavigationError):  # noqa: N818 (names fixed by the contract)
         super().__init__(f"{which} cell {self.cell} is outside the {self.shape[0]}x{self.shape[1]} map")
 
 
-class NoPathFound(NavigationError):  # noqa: N818 (names fixed by the contract)
+class NoPathFound(NavigationError):
     """No flyable path joins start and goal (the goal is cut off)."""
 
     status = PlanStatus.NO_PATH
@@ -91,7 +91,7 @@ class NoPathFound(NavigationError):  # noqa: N818 (names fixed by the contract)
         super().__init__(reason)
 
 
-class PlannerTimedOut(NavigationError):  # noqa: N818 (names fixed by the contract)
+class PlannerTimedOut(NavigationError):
     """The deadline passed before a solution was found."""
 
     status = PlanStatus.TIMEOUT
@@ -102,7 +102,7 @@ class PlannerTimedOut(NavigationError):  # noqa: N818 (names fixed by the contra
         super().__init__(f"deadline {self.deadline_s:.3g} s passed after {self.elapsed_s:.3g} s")
 
 
-class InvalidParameter(NavigationError, ValueError):  # noqa: N818
+class InvalidParameter(NavigationError, ValueError):
     """A problem field or planner parameter is out of range; ``name`` says which."""
 
     status = PlanStatus.INVALID_PARAMETER
@@ -113,7 +113,7 @@ class InvalidParameter(NavigationError, ValueError):  # noqa: N818
         super().__init__(f"invalid parameter {name!r}: {reason}")
 
 
-class UnknownPlanner(InvalidParameter, KeyError):  # noqa: N818 (names fixed by the contract)
+class UnknownPlanner(InvalidParameter, KeyError):
     """No planner is registered under ``planner`` (a KeyError and an InvalidParameter)."""
 
     def __init__(self, planner: str, known: tuple[str, ...]) -> None:

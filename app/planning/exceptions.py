@@ -29,7 +29,7 @@ class PlanningServiceError(Exception):
     """Base class of the plan service's expected failures."""
 
 
-class PlanRequestInvalid(PlanningServiceError, ValueError):  # noqa: N818
+class PlanRequestInvalid(PlanningServiceError, ValueError):
     """A plan or repair request cannot be served; ``field`` says which part, ``cause`` why (stable id)."""
 
     cause: str = "invalid"
@@ -99,11 +99,11 @@ class ParameterOutOfRange(PlanRequestInvalid):
     cause = "parameter_out_of_range"
 
 
-class NotRepairable(PlanningServiceError):  # noqa: N818
+class NotRepairable(PlanningServiceError):
     """The plan keeps no repair state (failed, or planned with a planner that has none)."""
 
 
-class StateMissing(PlanningServiceError):  # noqa: N818
+class StateMissing(PlanningServiceError):
     """The kept repair state of a plan cannot be found on disk."""
 
 

@@ -9,7 +9,7 @@ class RiskJobError(Exception):
     """Base class of every error raised by ``app.riskjobs``."""
 
 
-class InvalidJobRequest(RiskJobError, ValueError):  # noqa: N818 (reads better at the call site)
+class InvalidJobRequest(RiskJobError, ValueError):
     """A risk-map request is invalid.
 
     Parameters
@@ -26,5 +26,5 @@ class InvalidJobRequest(RiskJobError, ValueError):  # noqa: N818 (reads better a
         super().__init__(f"{field}: {reason}")
 
 
-class InvalidTransition(RiskJobError):  # noqa: N818
+class InvalidTransition(RiskJobError):
     """A job state change the state machine does not allow (e.g. succeeded -> running)."""

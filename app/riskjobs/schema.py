@@ -4,7 +4,7 @@ hash that makes a submission idempotent.
 A request names an area (WGS84 bbox, or a GeoJSON polygon in any CRS PROJ knows), a cell size, an
 aircraft (an id of Table 3.2 or a user-defined aircraft), the altitude distribution, the wind, the
 required coverage c* of (3.16), the sources of the layers and the model parameters. The server reads
-only named datasets of the shared data folder or documents sent inline; local file paths are accepted
+only named datasets of the carried data folder or documents sent inline; local file paths are accepted
 only from the CLI (``allow_paths=True``).
 
 :func:`validate_request` turns a JSON body into a :class:`RiskMapSpec` (the validated objects and the
@@ -56,7 +56,7 @@ __all__ = [
 MODEL_VERSION = "cloudnav-riskmap/1"
 """Salt of the content hash: bump it when the physics changes so old results are not reused."""
 
-#: Named datasets of the shared data folder (``<repo>/../shared/data``): name -> (kind, relative path).
+#: Named datasets of the carried data folder (:mod:`app.resources`): name -> (kind, relative path).
 DATASETS: Mapping[str, tuple[str, str]] = {
     "helsinki_osm": ("osm_pbf", "osm/Helsinki.osm.pbf"),
     "helsinki_osm_geojson": ("osm_geojson", "osm/helsinki_geojson"),
@@ -463,10 +463,10 @@ def validate_request(
     ...
     app.riskjobs.exceptions.InvalidJobRequest: aircraft: unknown aircraft 'zeppelin'; ...
     """
-    from app.mapdata.demo import default_data_dir
+    from app.resources import default_datasets_dir
 
     limits = limits or JobLimits()
-    data_dir = data_dir or default_data_dir()
+    data_dir = data_dir or default_datasets_dir()
     if not isinstance(body, Mapping):
         raise InvalidJobRequest("body", "must be a JSON object")
     try:

@@ -16,7 +16,7 @@ The ballistic descent is la Cour-Harbo's closed-form approximation [33] of the q
 ``BallisticDescent2ndOrderDragApproximation`` (vectorised over all inputs here, written with
 ``log1p``/``expm1``/``asinh`` so that a vanishing drag tends to the drag-free parabola, and extended
 to initial horizontal speeds below the vertical one, which casex rejects). It differs from the exact
-ODE by up to ~9 % in distance (see ``/work/shared/data/README.md``); :func:`ballistic_descent_ode`
+ODE by up to ~9 % in distance (see ``data/casex/SOURCE.md``); :func:`ballistic_descent_ode`
 integrates the exact ODE for comparison.
 """
 

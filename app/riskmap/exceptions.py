@@ -64,20 +64,20 @@ class PhysicsInputError(RiskMapError, ValueError):
         super().__init__(f"{field}: {reason}")
 
 
-class InvalidAircraft(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
+class InvalidAircraft(PhysicsInputError):
     """A user-defined aircraft has a missing, non-finite or out-of-range field."""
 
 
-class UnknownAircraft(PhysicsInputError, KeyError):  # noqa: N818 (names fixed by the brief)
+class UnknownAircraft(PhysicsInputError, KeyError):
     """No aircraft of the catalogue (Table 3.2) has the requested id."""
 
     def __str__(self) -> str:
         return f"{self.field}: {self.reason}"
 
 
-class InvalidMission(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
+class InvalidMission(PhysicsInputError):
     """A mission profile (altitude, wind, required coverage) is invalid."""
 
 
-class InvalidRiskParams(PhysicsInputError):  # noqa: N818 (names fixed by the brief)
+class InvalidRiskParams(PhysicsInputError):
     """A risk-assessment parameter (person size, alpha/beta, sample count, kernel size) is invalid."""

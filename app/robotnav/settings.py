@@ -11,8 +11,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SHARED_MAPS = REPO_ROOT.parent / "shared" / "data" / "maps"
+from app.resources import default_datasets_dir
 
 
 class RobotNavSettings(BaseSettings):
@@ -21,7 +20,7 @@ class RobotNavSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="CLOUDNAV_", extra="ignore")
 
     maps_dir: Path | None = Field(
-        default=None, description="folder of map_server maps; default: the shared data maps folder if present"
+        default=None, description="folder of map_server maps; default: the carried data sets' maps/"
     )
     zenoh_listen: str = Field(default="tcp/127.0.0.1:7447", description="the cloud router's endpoint")
     navigator_rate_hz: float = Field(default=5.0, ge=2.0, le=100.0, description="planner loop rate")
@@ -29,8 +28,8 @@ class RobotNavSettings(BaseSettings):
     navigator_seed: int | None = Field(default=None, description="seed of the planners' randomness")
     nav_ws_min_interval_s: float = Field(default=0.1, ge=0, description="nav stream throttle per topic")
 
-    def resolved_maps_dir(self) -> Path | None:
-        """``maps_dir``, else the shared data maps folder when it exists, else None."""
+    def resolved_maps_dir(self) -> Path:
+        """``maps_dir``, else ``maps/`` of the carried data sets."""
         if self.maps_dir is not None:
             return self.maps_dir
-        return SHARED_MAPS if SHARED_MAPS.is_dir() else None
+        return default_datasets_dir() / "maps"

@@ -1,13 +1,14 @@
 """Replay of real pedestrian trajectories (ETH / UCY), placed into a map by a rigid transform.
 
-Data (``shared/data/pedestrians``)
-----------------------------------
-* ``eth_ucy/*.txt``: tab-separated ``frame ped_id x y`` in metres; frame step 10 = 0.4 s, so one frame
-  is 0.04 s (:data:`ETH_UCY_FRAME_DT_S`). **Not** for ``biwi_eth.txt``, whose true step is ~0.667 s:
-  replay ETH from ``ewap_original/seq_eth/obsmat.txt`` instead (:func:`load_pedestrians` refuses
+Data (``data/pedestrians``: UCY carried; ETH from a copy of your own)
+--------------------------------------------------------------------
+* ``ucy/*.txt``, ``eth_ucy/*.txt``: tab-separated ``frame ped_id x y`` in metres; frame step 10 = 0.4 s,
+  so one frame is 0.04 s (:data:`ETH_UCY_FRAME_DT_S`). **Not** for ``biwi_eth.txt``, whose true step
+  is ~0.667 s: replay ETH from ``ewap_original/seq_eth/obsmat.txt`` instead (:func:`load_pedestrians` refuses
   ``biwi_eth.txt`` unless ``frame_dt_s`` is given explicitly).
-* ``ewap_original/seq_*/obsmat.txt``: ``frame id pos_x pos_z pos_y v_x v_z v_y`` (pos_z, v_z unused);
-  ``seq_eth`` has frame step 6 = 0.4 s (1/15 s per frame), ``seq_hotel`` step 10 = 0.4 s.
+* ``*/obsmat.txt`` (EWAP / OpenTraj): ``frame id pos_x pos_z pos_y v_x v_z v_y`` (pos_z, v_z unused);
+  ``seq_eth`` has frame step 6 = 0.4 s (1/15 s per frame), ``seq_hotel`` step 10 = 0.4 s, UCY
+  ``zara01`` 25 frames per second (step 10 = 0.4 s).
 
 Model
 -----
@@ -45,7 +46,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 ETH_UCY_FRAME_DT_S = 0.4 / 10
-OBSMAT_FRAME_DT_S = {"seq_eth": 0.4 / 6, "seq_hotel": 0.4 / 10}
+OBSMAT_FRAME_DT_S = {"seq_eth": 0.4 / 6, "seq_hotel": 0.4 / 10, "zara01": 1.0 / 25}
 
 
 class PedestrianDataError(ValueError):

@@ -12,7 +12,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,6 +97,7 @@ def test_progress_events_arrive_in_order(small_job):
 
 
 def test_results_geotiff_stats_preview(system, small_job):
+    from app.resources import default_datasets_dir
     from app.riskjobs.build import compute_map
     from app.riskjobs.schema import validate_request
     from app.riskmap import MapGeometry
@@ -121,7 +121,7 @@ def test_results_geotiff_stats_preview(system, small_job):
         assert (lat, lon) == pytest.approx((g.anchor_lat_deg, g.anchor_lon_deg), abs=1e-9)
         total = ds.read(1)
     # the same request computed here with the same seed gives the same map (the service moved it intact)
-    ref = compute_map(validate_request(SMALL), Path(__file__).resolve().parents[2].parent / "shared" / "data")
+    ref = compute_map(validate_request(SMALL), default_datasets_dir())
     np.testing.assert_allclose(total, ref.total_per_h, rtol=1e-12, atol=0)
     np.testing.assert_allclose(band(system, jid, "total", g.shape), ref.total_per_h.astype("<f4"))
     # forbidden cells (3.16): the cells overlapping the Piazza del Duomo zone (an independent shapely

@@ -149,8 +149,8 @@ def cuts_goal_off(space, robot, goal, person) -> bool:
 
 
 @pytest.fixture(scope="module")
-def office(shared_data):
-    grid = load_map(shared_data / "maps", MAP_ID)
+def office(datasets):
+    grid = load_map(datasets / "maps", MAP_ID)
     space = SearchSpace.from_map(grid, R_ROBOT)
     lab, _ = label(space.blocked_static_inflated == 0)
     sizes = np.bincount(lab.ravel())

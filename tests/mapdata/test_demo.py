@@ -11,24 +11,24 @@ from app.mapdata.demo import helsinki_layers, milan_layers
 from app.mapdata.population import census_population_in, read_census_grid
 
 
-def test_helsinki_layers(shared_data: Path) -> None:
-    L = helsinki_layers(20.0, 50.0, data_dir=shared_data, hour=10.0)
+def test_helsinki_layers(datasets: Path) -> None:
+    L = helsinki_layers(20.0, 50.0, data_dir=datasets, hour=10.0)
     g = L.geometry
     assert g.cell_size_m == 20.0 and 800 < g.width_m < 1100 and 1600 < g.height_m < 1700
     assert L.obstacle_height_m.max() == 70.0
     assert (L.no_fly == -1).sum() > 0 and set(np.unique(L.no_fly)) == {0.0, -1.0}
     assert (L.coverage >= 0).all() and (L.coverage <= 10).all()
-    night = helsinki_layers(20.0, 50.0, data_dir=shared_data, hour=3.0)
+    night = helsinki_layers(20.0, 50.0, data_dir=datasets, hour=3.0)
     assert night.population_density_ppl_per_m2.sum() < L.population_density_ppl_per_m2.sum()
-    above = helsinki_layers(20.0, 130.0, data_dir=shared_data)
+    above = helsinki_layers(20.0, 130.0, data_dir=datasets)
     assert (above.no_fly == 0).all()  # the fictitious zones end at 120 m AGL
     assert set(L.sources) == set(L.arrays())
 
 
-def test_milan_layers_population_matches_census(shared_data: Path) -> None:
-    L = milan_layers(100.0, 50.0, data_dir=shared_data)
+def test_milan_layers_population_matches_census(datasets: Path) -> None:
+    L = milan_layers(100.0, 50.0, data_dir=datasets)
     g = L.geometry
-    census = read_census_grid(shared_data / "population" / "milan_istat2021_500m.geojson")
+    census = read_census_grid(datasets / "population" / "milan_istat2021_500m.geojson")
     total = (L.population_density_ppl_per_m2 * g.cell_area_m2).sum()
     assert total == pytest.approx(census_population_in(g, census), rel=1e-6)
     # central Milan: a dense city centre (the thesis' Turin averages 6939 people/km2)

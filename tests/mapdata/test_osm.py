@@ -16,13 +16,13 @@ from app.riskmap.layers import DasymetricParams, building_height_from_tags, buil
 
 
 @pytest.fixture(scope="module")
-def pbf(shared_data: Path) -> OsmFeatures:
-    return read_osm_pbf(shared_data / "osm" / "Helsinki.osm.pbf")
+def pbf(datasets: Path) -> OsmFeatures:
+    return read_osm_pbf(datasets / "osm" / "Helsinki.osm.pbf")
 
 
 @pytest.fixture(scope="module")
-def gj(shared_data: Path) -> OsmFeatures:
-    return read_osm_geojson_dir(shared_data / "osm" / "helsinki_geojson")
+def gj(datasets: Path) -> OsmFeatures:
+    return read_osm_geojson_dir(datasets / "osm" / "helsinki_geojson")
 
 
 @pytest.fixture(scope="module")

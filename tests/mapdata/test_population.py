@@ -23,8 +23,8 @@ from app.riskmap.geometry import MapGeometry
 
 
 @pytest.fixture(scope="module")
-def census(shared_data: Path) -> CensusGrid:
-    return read_census_grid(shared_data / "population" / "milan_istat2021_500m.geojson")
+def census(datasets: Path) -> CensusGrid:
+    return read_census_grid(datasets / "population" / "milan_istat2021_500m.geojson")
 
 
 def test_census_file_is_read_whole(census: CensusGrid) -> None:
@@ -96,8 +96,8 @@ def test_census_bad_field(tmp_path: Path) -> None:
     assert ei.value.field == "features[0].properties.population"
 
 
-def test_worldpop_resampling_conserves_people(shared_data: Path) -> None:
-    path = shared_data / "population" / "burundi_worldpop.tif"
+def test_worldpop_resampling_conserves_people(datasets: Path) -> None:
+    path = datasets / "population" / "burundi_worldpop.tif"
     r = read_raster(path)
     assert r.crs.to_epsg() == 4326 and r.nodata == 65535
     g = MapGeometry(rows=40, cols=50, cell_size_m=500.0, anchor_lat_deg=-3.38, anchor_lon_deg=29.36)
@@ -119,8 +119,8 @@ def test_worldpop_resampling_conserves_people(shared_data: Path) -> None:
     assert (D * g.cell_area_m2).sum() == pytest.approx(expected, rel=1e-4)
 
 
-def test_worldpop_nodata_is_not_people(shared_data: Path) -> None:
-    r = read_raster(shared_data / "population" / "burundi_worldpop.tif")
+def test_worldpop_nodata_is_not_people(datasets: Path) -> None:
+    r = read_raster(datasets / "population" / "burundi_worldpop.tif")
     g = MapGeometry.from_wgs84_bbox(29.02, -4.50, 30.86, -2.34, 2000.0)
     D = population_from_raster(g, r)
     valid = r.values[r.values != r.nodata]

@@ -24,8 +24,8 @@ GEOD = pyproj.Geod(ellps="WGS84")
 
 
 @pytest.fixture(scope="module")
-def ed269_doc(shared_data: Path) -> dict[str, Any]:
-    return json.loads((shared_data / "geozones" / "interuss_cis_source_sample_ed269.json").read_text())
+def ed269_doc(datasets: Path) -> dict[str, Any]:
+    return json.loads((datasets / "geozones" / "interuss_cis_source_sample_ed269.json").read_text())
 
 
 def _with(doc: dict[str, Any], **geom_fields: Any) -> dict[str, Any]:
@@ -34,8 +34,8 @@ def _with(doc: dict[str, Any], **geom_fields: Any) -> dict[str, Any]:
     return d
 
 
-def test_sample_parses_with_its_vertical_limits(shared_data: Path, ed269_doc: dict[str, Any]) -> None:
-    zones = read_ed269(shared_data / "geozones" / "interuss_cis_source_sample_ed269.json")
+def test_sample_parses_with_its_vertical_limits(datasets: Path, ed269_doc: dict[str, Any]) -> None:
+    zones = read_ed269(datasets / "geozones" / "interuss_cis_source_sample_ed269.json")
     assert len(zones) == 1
     z = zones[0]
     assert z.identifier == "LSXX" and z.restriction == "REQ_AUTHORISATION"

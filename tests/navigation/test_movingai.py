@@ -42,8 +42,8 @@ def sample_scenarios(bucket: np.ndarray, n: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("map_rel", MAPS)
-def test_optimal_lengths(shared_data: Path, map_rel: str) -> None:
-    base = shared_data / "movingai"
+def test_optimal_lengths(datasets: Path, map_rel: str) -> None:
+    base = datasets / "movingai"
     free = parse_movingai_map((base / map_rel).read_text())
     scen_text = (base / (map_rel + ".scen")).read_text()
     bucket, starts, goals, optimal = parse_movingai_scen(scen_text)

@@ -23,8 +23,8 @@ def load_ompl_env(path: Path) -> tuple[np.ndarray, tuple[int, int], tuple[int, i
     return grid, start, end  # type: ignore[return-value]
 
 
-def test_finds_valid_paths_on_ompl_env1_and_cost_is_our_integral(shared_data):
-    occ, start, end = load_ompl_env(shared_data / "ompl" / "env1.txt")
+def test_finds_valid_paths_on_ompl_env1_and_cost_is_our_integral(datasets):
+    occ, start, end = load_ompl_env(datasets / "ompl" / "env1.txt")
     risk = np.where(occ == 1, np.inf, 1.0)
     geo = GridGeometry(0.0, 0.0, 5.0)
     # rows of the file as y (frame of risk_integral); cell centres

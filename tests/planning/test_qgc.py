@@ -13,8 +13,8 @@ from app.planning.qgc import export_plan, import_plan, import_wpl
 
 
 @pytest.fixture(scope="module")
-def mavsdk(shared_data):
-    d = shared_data / "missions" / "mavsdk"
+def mavsdk(datasets):
+    d = datasets / "missions" / "mavsdk"
     return d, json.loads((d / "mavsdk_expected_import.json").read_text())["expectations"]
 
 

@@ -31,8 +31,8 @@ def run(*args: str):
     )
 
 
-def test_cli_writes_the_same_map_as_the_service(tmp_path, shared_data):
-    census = shared_data / "population" / "milan_istat2021_500m.geojson"
+def test_cli_writes_the_same_map_as_the_service(tmp_path, datasets):
+    census = datasets / "population" / "milan_istat2021_500m.geojson"
     out = tmp_path / "out"
     r = run(*ARGS, "--population", f"census:{census}", "--out", str(out))
     assert r.returncode == 0, r.stderr
@@ -42,7 +42,7 @@ def test_cli_writes_the_same_map_as_the_service(tmp_path, shared_data):
     body = meta["inputs"]
     assert Path(body["sources"]["population"]["path"]).resolve() == census.resolve()
     body["sources"]["population"] = {"kind": "census", "dataset": "milan_istat2021"}
-    ref = compute_map(validate_request(body), shared_data)
+    ref = compute_map(validate_request(body), datasets)
     with rasterio.open(out / "raster.tif") as ds:
         np.testing.assert_array_equal(ds.read(1), ref.total_per_h)
         assert ds.crs is not None and ds.descriptions[0] == "total"

@@ -7,13 +7,13 @@ from app.riskjobs.schema import validate_request
 from cloudnav.demo_maps import DEMO_AIRCRAFT, demo_requests
 
 
-def test_demo_requests_validate_and_differ(shared_data):
-    specs = [validate_request(b, data_dir=shared_data) for b in demo_requests()]
+def test_demo_requests_validate_and_differ(datasets):
+    specs = [validate_request(b, data_dir=datasets) for b in demo_requests()]
     assert len({s.key for s in specs}) == 4
     assert sorted({s.aircraft.id for s in specs}) == sorted(DEMO_AIRCRAFT)
     assert all(s.mission.altitude_m.mean == 50.0 for s in specs)
     helsinki = next(s for s in specs if "Helsinki" in s.label)
-    lay = build_layers(helsinki, shared_data)
+    lay = build_layers(helsinki, datasets)
     # population estimated from the OSM buildings: people only where the buildings are
     assert lay.population_density_ppl_per_m2.sum() > 0
     assert (lay.population_density_ppl_per_m2[lay.obstacle_height_m == 0] == 0).mean() > 0.95

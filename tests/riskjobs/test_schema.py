@@ -71,7 +71,7 @@ def test_same_inputs_same_key_any_change_new_key():
     assert request_key({"x": [1, 2]}) != request_key({"x": [2, 1]})
 
 
-def test_polygon_in_utm_and_outside_cells_forbidden(shared_data):
+def test_polygon_in_utm_and_outside_cells_forbidden(datasets):
     # a triangle in UTM 32N (EPSG:32632) around the Duomo, ~600 m a side
     to_utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
     x0, y0 = to_utm.transform(9.19, 45.464)
@@ -91,7 +91,7 @@ def test_polygon_in_utm_and_outside_cells_forbidden(shared_data):
     assert g.width_m == pytest.approx(600, abs=g.cell_size_m + 1) and g.height_m == pytest.approx(
         550, abs=g.cell_size_m + 1
     )
-    layers = build_layers(spec, shared_data)
+    layers = build_layers(spec, datasets)
     # independent: cell centres to UTM through pyproj, tested against the UTM triangle
     e, n = g.cell_centres_enu()
     ux, uy = g.to_crs(e, n, "EPSG:32632")

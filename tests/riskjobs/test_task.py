@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import app.store.riskmaps  # noqa: F401
+from app.resources import default_datasets_dir
 from app.riskjobs.jobs import JobState
 from app.riskjobs.repository import RiskMapRepository
 from app.riskjobs.schema import validate_request
@@ -66,7 +67,7 @@ def test_stored_but_not_marked_is_marked_without_recomputing(env, monkeypatch):
     spec, _, _ = _submit(jobs, TINY)
     from app.riskjobs.build import compute_map
 
-    repo.save(compute_map(spec, riskmap_tasks.shared_data_dir()))
+    repo.save(compute_map(spec, default_datasets_dir()))
     monkeypatch.setattr("app.riskjobs.build.compute_map", lambda *a, **k: pytest.fail("recomputed"))
     riskmap_tasks.run_job(spec.key, settings)
     assert jobs.get(spec.key).state is JobState.SUCCEEDED

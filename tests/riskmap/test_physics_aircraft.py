@@ -23,8 +23,8 @@ from app.riskmap.exceptions import InvalidAircraft, UnknownAircraft
 ORDER = ("talon", "phantom4", "inspire", "disco", "mavic", "bebop", "evo")  # Table 3.2 column order
 
 
-def _table_rows(shared_data) -> dict[str, list[str]]:
-    text = (shared_data.parent / "reference" / "thesis.txt").read_text()
+def _table_rows(datasets) -> dict[str, list[str]]:
+    text = (datasets / "thesis" / "tables_3_2_3_3.txt").read_text()
     start = text.index("Table 3.2: Parameters of the aircraft used as example.")
     block = text[start : text.index("Table 3.3", start)]
     rows = {}
@@ -49,8 +49,8 @@ def _seconds(cell: str) -> float:
     return float(value) * {"h": 3600.0, "min": 60.0}[unit]
 
 
-def test_catalogue_transcribes_table_3_2(shared_data):
-    rows = _table_rows(shared_data)
+def test_catalogue_transcribes_table_3_2(datasets):
+    rows = _table_rows(datasets)
     assert tuple(AIRCRAFT_CATALOGUE) == ORDER
     for col, aid in enumerate(ORDER):
         a = get_aircraft(aid)
@@ -75,8 +75,8 @@ def test_catalogue_transcribes_table_3_2(shared_data):
             assert a.parachute.deployment_time_s == float(rows["Parachute deployment time (s)"][col])
 
 
-def test_event_rates_follow_table_3_3_and_the_evo_exception(shared_data):
-    text = (shared_data.parent / "reference" / "thesis.txt").read_text()
+def test_event_rates_follow_table_3_3_and_the_evo_exception(datasets):
+    text = (datasets / "thesis" / "tables_3_2_3_3.txt").read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("Event probability (per flight hour)"))
     fracs = [a / b for a, b in (map(float, f.split("/")) for f in line.split("\t")[1:])]
     for aid in ORDER[:-1]:

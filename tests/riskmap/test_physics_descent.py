@@ -30,9 +30,9 @@ def _rel(a: float, b: float) -> float:
     return abs(a - b) / abs(b)
 
 
-def test_matches_casex_reference_file(shared_data):
+def test_matches_casex_reference_file(datasets):
     """Every case of the stored casex run (closed form), within 1e-9 relative."""
-    ref = json.loads((shared_data / "casex" / "casex_reference.json").read_text())
+    ref = json.loads((datasets / "casex" / "casex_reference.json").read_text())
     assert ref["constants"] == {"g": 9.81, "rho_air": 1.225}
     worst = 0.0
     for case in ref["cases"]:
@@ -54,9 +54,9 @@ def test_matches_casex_reference_file(shared_data):
     assert worst < 1e-9
 
 
-def test_matches_published_casex_example(shared_data):
+def test_matches_published_casex_example(datasets):
     """The 90 kg fixed-wing example printed in casex's docs (115.7 m, 45.7 m/s, 61.9 deg, 4.66 s)."""
-    ref = json.loads((shared_data / "casex" / "casex_reference.json").read_text())
+    ref = json.loads((datasets / "casex" / "casex_reference.json").read_text())
     pub = {c["quantity"]: float(c["published"]) for c in ref["validation_against_published"][0]["comparison"]}
     imp = ballistic_descent(90.0, drag_constant_kgpm(0.36, 0.8), 100.0, 28.0, 0.0)
     assert float(imp.distance_m) == pytest.approx(pub["impact_distance_m"], abs=0.05)
@@ -94,9 +94,9 @@ def test_matches_live_casex_over_catalogue_grid():
     assert float(rel.max()) < 0.01
 
 
-def test_closed_form_vs_exact_ode_within_approximation_error(shared_data):
+def test_closed_form_vs_exact_ode_within_approximation_error(datasets):
     """Our RK45 of the exact ODE matches the stored ODE column; the closed form is within 10 % of it."""
-    ref = json.loads((shared_data / "casex" / "casex_reference.json").read_text())
+    ref = json.loads((datasets / "casex" / "casex_reference.json").read_text())
     for case in ref["cases"][::7]:
         c = float(drag_constant_kgpm(case["frontal_area_m2"], case["drag_coefficient"]))
         ode = ballistic_descent_ode(case["mass_kg"], c, case["altitude_m"], case["vx0_mps"], 0.0)

@@ -186,8 +186,8 @@ def test_from_scratch_replans_every_loop_and_the_replan_event_is_throttled():
     assert names.count("nav.replanned") <= 1
 
 
-def test_courier_goal_on_a_real_office_map(shared_data):
-    m = load_map(shared_data / "maps", "g4s_office")
+def test_courier_goal_on_a_real_office_map(datasets):
+    m = load_map(datasets / "maps", "g4s_office")
     core = NavigatorCore(lambda mid: m, NavigatorParams(), np.random.default_rng(5))
     space = SearchSpace.from_map(m, R_ROBOT)
     free = np.argwhere(space.blocked_static_inflated == 0)

@@ -16,8 +16,8 @@ MAP_IDS = ["g4s_office", "collection_museum", "willow_garage", "intel_lab", "nav
 
 
 @pytest.mark.parametrize("map_id", MAP_IDS)
-def test_cells_and_geometry_match_the_simulator(shared_data, map_id):
-    maps = shared_data / "maps"
+def test_cells_and_geometry_match_the_simulator(datasets, map_id):
+    maps = datasets / "maps"
     ours = load_map(maps, map_id)
     ref = sim_load_map(resolve_map_yaml(maps, map_id))
     assert np.array_equal(ours.occupied, ref.occupied)
@@ -37,20 +37,20 @@ def test_cells_and_geometry_match_the_simulator(shared_data, map_id):
     assert got == want
 
 
-def test_png_round_trip_keeps_the_classes_and_puts_the_top_row_first(shared_data):
-    m = load_map(shared_data / "maps", "g4s_office")
+def test_png_round_trip_keeps_the_classes_and_puts_the_top_row_first(datasets):
+    m = load_map(datasets / "maps", "g4s_office")
     img = np.asarray(Image.open(io.BytesIO(map_png(m))))
     assert img.shape == m.occupied.shape
     flipped = img[::-1]
     assert np.array_equal(flipped == 0, m.occupied)
     assert np.array_equal(flipped == 254, m.free)
     # the map_server image itself is stored top row first: compare with the raw pixels
-    raw = np.asarray(Image.open(resolve_map_yaml(shared_data / "maps", "g4s_office").parent / "g4s_y2.pgm"))
+    raw = np.asarray(Image.open(resolve_map_yaml(datasets / "maps", "g4s_office").parent / "g4s_y2.pgm"))
     assert np.array_equal(img == 0, raw == 0)
 
 
-def test_map_ids_resolve_by_folder_stem_or_path_and_refuse_traversal(shared_data, tmp_path):
-    maps = shared_data / "maps"
+def test_map_ids_resolve_by_folder_stem_or_path_and_refuse_traversal(datasets, tmp_path):
+    maps = datasets / "maps"
     assert resolve_map_yaml(maps, "g4s_office").name == "g4s_y2.yaml"
     assert resolve_map_yaml(maps, "g4s_y2") == resolve_map_yaml(maps, "g4s_office")
     assert resolve_map_yaml(maps, "willow_garage/willow-2010-02-18-0.10_walls").name.endswith("_walls.yaml")

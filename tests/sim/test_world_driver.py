@@ -79,25 +79,25 @@ def test_physics_thread_runs_faster_than_real_time_and_close_stops_it() -> None:
         drv.command_velocity(math.nan, 0.0)
 
 
-def test_build_world_from_the_real_office_map(shared_data: Path) -> None:
-    yaml = shared_data / "maps/g4s_office/g4s_y2.yaml"
+def test_build_world_from_the_real_office_map(datasets: Path) -> None:
+    yaml = datasets / "maps/g4s_office/g4s_y2.yaml"
     w = build_world(yaml, Pose2D(-2.5, 6.8, 0.0), "social:4", seed=1)
     ppl = w.people_state()
     assert ppl.ids.size == 4
     assert np.all(np.hypot(*(ppl.xy_m - [-2.5, 6.8]).T) > 1.5)
     assert not any(disc_hits_cells(w.grid, x, y, 0.25, unknown_is_obstacle=True) for x, y in ppl.xy_m)
-    rep = build_world(yaml, Pose2D(-2.5, 6.8, 0.0), "replay:zara01", data_dir=shared_data / "pedestrians")
+    rep = build_world(yaml, Pose2D(-2.5, 6.8, 0.0), "replay:zara01", data_dir=datasets / "pedestrians")
     assert rep.people_state().ids.size > 0
     for bad in ("crowd:3", "replay:nowhere", "social:-1"):
         with pytest.raises(ValueError):
-            build_world(yaml, Pose2D(-2.5, 6.8, 0.0), bad, data_dir=shared_data / "pedestrians")
+            build_world(yaml, Pose2D(-2.5, 6.8, 0.0), bad, data_dir=datasets / "pedestrians")
     free = free_cells_xy(w.grid, 0.5, (-2.5, 6.8))
     assert len(free) > 100 and not any(disc_hits_cells(w.grid, x, y, 0.45) for x, y in free[::50])
 
 
-def test_social_people_keep_walking_from_place_to_place(shared_data: Path) -> None:
+def test_social_people_keep_walking_from_place_to_place(datasets: Path) -> None:
     """In the agent's world people do not park on their goals (they would block doors for ever)."""
-    yaml = shared_data / "maps" / "g4s_office" / "g4s_y2.yaml"
+    yaml = datasets / "maps" / "g4s_office" / "g4s_y2.yaml"
     w = build_world(yaml, Pose2D(-2.5, 6.8, 0.0), "social:4", seed=3)
     crowd = w.people
     assert isinstance(crowd, WanderingCrowd)

@@ -9,9 +9,9 @@ class LocalPlannerError(Exception):
     """Base class of the local planners' expected failures."""
 
 
-class InvalidProblem(LocalPlannerError, ValueError):  # noqa: N818 (named as in CONVENTIONS §3)
+class InvalidProblem(LocalPlannerError, ValueError):
     """The inputs do not describe a valid local planning problem (shapes, NaNs)."""
 
 
-class EmptyPath(LocalPlannerError, ValueError):  # noqa: N818
+class EmptyPath(LocalPlannerError, ValueError):
     """A local goal was asked on a global path with no point."""

@@ -29,7 +29,7 @@ from app.riskjobs.schema import JobLimits, PopulationIn, RiskMapRequestIn, valid
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
-from workers.riskmap_tasks import TASK_NAME, shared_data_dir
+from workers.riskmap_tasks import TASK_NAME
 
 router = APIRouter(prefix="/api/v1", tags=["riskmaps"])
 
@@ -120,7 +120,7 @@ _BODY_DOC = {
 
 
 def _submit(store: Store, settings: Settings, celery: Any, body: Any) -> JSONResponse:
-    spec = validate_request(body, JobLimits.from_env(), data_dir=shared_data_dir())
+    spec = validate_request(body, JobLimits.from_env(), data_dir=settings.resolved_datasets_dir())
     jobs = RiskJobStore(store)
     if spec.base_version is not None and not _repo(settings).exists(spec.base_version):
         raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")

@@ -84,10 +84,10 @@ def router():
     session.close()
 
 
-def test_agent_publishes_scan_and_control_and_follows_a_path(router, shared_data: Path,
+def test_agent_publishes_scan_and_control_and_follows_a_path(router, datasets: Path,
                                                               tmp_path: Path) -> None:
     session, endpoint = router
-    yaml = shared_data / "maps/g4s_office/g4s_y2.yaml"
+    yaml = datasets / "maps/g4s_office/g4s_y2.yaml"
     grid = load_map(yaml)
     # the corridor segment is free for the robot disc (independent check on the map)
     for s in np.linspace(0.0, 1.0, 50):

@@ -49,9 +49,9 @@ PLANNER = DynamicPlannerParams(robot_radius_m=0.4, replan_iterations=2000, repla
 
 
 @pytest.fixture(scope="module")
-def maps(shared_data: Path) -> dict[str, OccupancyGrid]:
-    return {"office": load_map(shared_data / "maps/g4s_office/g4s_y2.yaml"),
-            "museum": load_map(shared_data / "maps/collection_museum/collection1-cropped.yaml")}
+def maps(datasets: Path) -> dict[str, OccupancyGrid]:
+    return {"office": load_map(datasets / "maps/g4s_office/g4s_y2.yaml"),
+            "museum": load_map(datasets / "maps/collection_museum/collection1-cropped.yaml")}
 
 
 def _wall_distance(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:

@@ -65,9 +65,9 @@ def _people_distance(people: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def maps(shared_data: Path) -> dict[str, OccupancyGrid]:
-    return {"office": load_map(shared_data / "maps/g4s_office/g4s_y2.yaml"),
-            "museum": load_map(shared_data / "maps/collection_museum/collection1-cropped.yaml")}
+def maps(datasets: Path) -> dict[str, OccupancyGrid]:
+    return {"office": load_map(datasets / "maps/g4s_office/g4s_y2.yaml"),
+            "museum": load_map(datasets / "maps/collection_museum/collection1-cropped.yaml")}
 
 
 @pytest.mark.parametrize("which", ["office", "museum"])

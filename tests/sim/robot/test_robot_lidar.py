@@ -55,8 +55,8 @@ def test_box_room_matches_analytic_ray_segment_intersection(yaw):
             assert abs(r - ref) <= res * math.sqrt(2) + 1e-9
 
 
-def test_grid_traversal_agrees_with_ray_marching_on_a_real_map(shared_data):
-    g = load_map(shared_data / "maps" / "g4s_office" / "g4s_y2.yaml")
+def test_grid_traversal_agrees_with_ray_marching_on_a_real_map(datasets):
+    g = load_map(datasets / "maps" / "g4s_office" / "g4s_y2.yaml")
     rows, cols = np.nonzero(g.free)
     rng = np.random.default_rng(0)
     n_close = n_total = 0

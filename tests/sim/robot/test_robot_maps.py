@@ -37,8 +37,8 @@ PREVIEW_CLASS = {254: CellClass.FREE, 0: CellClass.OCCUPIED, 205: CellClass.UNKN
 
 
 @pytest.mark.parametrize(("folder", "yaml_name", "preview"), MAPS)
-def test_world_points_from_the_preview_land_in_the_right_class(shared_data, folder, yaml_name, preview):
-    d = shared_data / "maps" / folder
+def test_world_points_from_the_preview_land_in_the_right_class(datasets, folder, yaml_name, preview):
+    d = datasets / "maps" / folder
     meta = yaml.safe_load((d / yaml_name).read_text())
     res = float(meta["resolution"])
     ox, oy, oyaw = (float(v) for v in meta["origin"])
@@ -68,8 +68,8 @@ def test_world_points_from_the_preview_land_in_the_right_class(shared_data, fold
     assert grid.classify(ox, oy + (h + 0.5) * res)[()] == CellClass.OUTSIDE
 
 
-def test_willow_walls_are_unknown_with_the_original_yaml_and_occupied_with_the_walls_yaml(shared_data):
-    d = shared_data / "maps" / "willow_garage"
+def test_willow_walls_are_unknown_with_the_original_yaml_and_occupied_with_the_walls_yaml(datasets):
+    d = datasets / "maps" / "willow_garage"
     orig = load_map(d / "willow-2010-02-18-0.10.yaml")
     walls = load_map(d / "willow-2010-02-18-0.10_walls.yaml")
     # README: 0.2 % vs 2.5 % occupied, free unchanged

@@ -19,8 +19,8 @@ from sim.robot.people import (
 )
 
 
-def test_replayed_zara01_person_appears_in_the_scan_where_the_data_says(shared_data):
-    path = shared_data / "pedestrians" / "eth_ucy" / "crowds_zara01.txt"
+def test_replayed_zara01_person_appears_in_the_scan_where_the_data_says(datasets):
+    path = datasets / "pedestrians" / "ucy" / "crowds_zara01.txt"
     raw = np.loadtxt(path)
     frame, pid = 2400.0, None
     rows = raw[raw[:, 0] == frame]
@@ -51,8 +51,8 @@ def test_replayed_zara01_person_appears_in_the_scan_where_the_data_says(shared_d
     assert scan.ranges_m[centre] == pytest.approx(3.0 - 0.25, abs=1e-9)
 
 
-def test_interpolation_and_presence_match_the_raw_rows(shared_data):
-    path = shared_data / "pedestrians" / "eth_ucy" / "crowds_zara01.txt"
+def test_interpolation_and_presence_match_the_raw_rows(datasets):
+    path = datasets / "pedestrians" / "ucy" / "crowds_zara01.txt"
     raw = np.loadtxt(path)
     rep = PedestrianReplay(load_pedestrians(path))
     first = {int(i): raw[raw[:, 1] == i, 0].min() for i in np.unique(raw[:, 1])}
@@ -73,12 +73,12 @@ def test_interpolation_and_presence_match_the_raw_rows(shared_data):
     assert s.vel_mps[k] == pytest.approx((b[2:4] - a[2:4]) / 0.4, abs=1e-9)
 
 
-def test_eth_obsmat_replay_speed_matches_the_annotated_velocities(shared_data):
-    """With ETH's step of 6 frames = 0.4 s, finite-difference speeds match obsmat's own v columns."""
-    path = shared_data / "pedestrians" / "ewap_original" / "seq_eth" / "obsmat.txt"
+def test_obsmat_replay_speed_matches_the_annotated_velocities(datasets):
+    """With zara01's 25 frames per second, finite-difference speeds match obsmat's own v columns."""
+    path = datasets / "pedestrians" / "ucy" / "original" / "zara01" / "obsmat.txt"
     raw = np.loadtxt(path)
     tracks = load_pedestrians(path)
-    assert tracks.frame_dt_s == pytest.approx(0.4 / 6)
+    assert tracks.frame_dt_s == pytest.approx(1.0 / 25)
     rep = PedestrianReplay(tracks)
     ratios = []
     for row in raw[::15]:
@@ -88,7 +88,7 @@ def test_eth_obsmat_replay_speed_matches_the_annotated_velocities(shared_data):
         if j.size and math.hypot(vx, vy) > 0.5:
             ratios.append(math.hypot(*s.vel_mps[j[0]]) / math.hypot(vx, vy))
     assert len(ratios) > 200
-    assert np.median(ratios) == pytest.approx(1.0, abs=0.05)  # a 0.4 s / 10-frame step would give 0.6
+    assert np.median(ratios) == pytest.approx(1.0, abs=0.05)  # a 15 fps reading would give 1.67
 
 
 def test_transform_placing_sends_the_data_point_onto_the_map_point():
@@ -98,8 +98,9 @@ def test_transform_placing_sends_the_data_point_onto_the_map_point():
     assert d == pytest.approx([math.cos(1.1), math.sin(1.1)])
 
 
-def test_biwi_eth_is_refused_without_explicit_step(shared_data):
-    path = shared_data / "pedestrians" / "eth_ucy" / "biwi_eth.txt"
+def test_biwi_eth_is_refused_without_explicit_step(tmp_path):
+    path = tmp_path / "biwi_eth.txt"  # ETH is not carried: the rule is on the file name
+    path.write_text("0\t1\t1.0\t2.0\n10\t1\t1.5\t2.0\n")
     with pytest.raises(PedestrianDataError, match="obsmat"):
         load_pedestrians(path)
     assert load_pedestrians(path, frame_dt_s=0.0667).frame_dt_s == 0.0667

@@ -105,9 +105,9 @@ def test_world_reports_wall_and_person_collisions():
     assert math.hypot(hit.true_pose.x_m - 3.0, hit.true_pose.y_m - 2.0) < 0.25 + 0.3
 
 
-def test_world_with_replayed_people_on_a_real_map(shared_data):
-    grid = load_map(shared_data / "maps" / "nav2_depot" / "depot.yaml")
-    tracks = load_pedestrians(shared_data / "pedestrians" / "eth_ucy" / "crowds_zara01.txt")
+def test_world_with_replayed_people_on_a_real_map(datasets):
+    grid = load_map(datasets / "maps" / "nav2_depot" / "depot.yaml")
+    tracks = load_pedestrians(datasets / "pedestrians" / "ucy" / "crowds_zara01.txt")
     place = RigidTransform2D.placing((7.5, 6.0), (15.0, 7.5), 0.0)
     replay = PedestrianReplay(tracks, place, time_offset_s=60.0)
     base = DiffDriveBase(Pose2D(3.0, 7.5, 0.0), odom_noise=(0.01,) * 4, rng=np.random.default_rng(1))
@@ -135,10 +135,10 @@ def _wander(world, steps):
     return np.array(errs), obs
 
 
-def test_scan_matching_localisation_keeps_the_error_bounded_on_a_real_map(shared_data):
+def test_scan_matching_localisation_keeps_the_error_bounded_on_a_real_map(datasets):
     from sim.robot.localisation import ScanMatchParams
 
-    grid = load_map(shared_data / "maps" / "g4s_office" / "g4s_y2.yaml")
+    grid = load_map(datasets / "maps" / "g4s_office" / "g4s_y2.yaml")
     rows, cols = np.nonzero(grid.free & (grid.distance_to_occupied_m > 1.0))
     x, y = (float(v) for v in grid.cell_to_world(rows[rows.size // 2], cols[rows.size // 2]))
     noise = (0.05, 0.02, 0.05, 0.02)

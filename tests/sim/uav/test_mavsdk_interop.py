@@ -34,12 +34,12 @@ def free_udp_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def report(shared_data: Path) -> tuple[dict[str, Any], SimConfig]:
+def report(datasets: Path) -> tuple[dict[str, Any], SimConfig]:
     port = free_udp_port()
     config = SimConfig(target_port=port, speedup=5.0, system_id=3)
     server = MavlinkVehicleServer(config)
     server.start()
-    plan = shared_data / "missions" / "mavsdk" / "qgroundcontrol_sample.plan"
+    plan = datasets / "missions" / "mavsdk" / "qgroundcontrol_sample.plan"
     try:
         proc = subprocess.run([sys.executable, str(DRIVER), str(port), str(plan)], capture_output=True,
                               text=True, timeout=150, check=False)
@@ -84,10 +84,10 @@ def test_mavsdk_mission_upload_download_and_flight(report: tuple[dict[str, Any],
     assert end["lon"] == pytest.approx(end["target"][1], abs=3e-6)
 
 
-def test_qgroundcontrol_plan_round_trips(report: tuple[dict[str, Any], SimConfig], shared_data: Path) -> None:
+def test_qgroundcontrol_plan_round_trips(report: tuple[dict[str, Any], SimConfig], datasets: Path) -> None:
     """The items the sim hands back equal those MAVSDK's own import test expects for this plan."""
     data, _ = report
-    table = json.loads((shared_data / "missions" / "mavsdk" / "mavsdk_expected_import.json").read_text())
+    table = json.loads((datasets / "missions" / "mavsdk" / "mavsdk_expected_import.json").read_text())
     expected = table["expectations"]["qgroundcontrol_sample.plan (Autopilot PX4)"]["mission_items"]
     assert data["qgc_roundtrip"]
     got = data["qgc_downloaded"]
