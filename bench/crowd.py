@@ -45,11 +45,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
-from agents.ground_robot.simloop import EpisodeConfig, EpisodeResult, StraightLine, run_episode  # noqa: E402
-from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
-from app.navigation.dynamic.reference import ReplanEveryLoop  # noqa: E402
+from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
+from app.navigation.crowd.baseline import ReplanEveryLoop  # noqa: E402
+from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
 from app.resources import default_datasets_dir  # noqa: E402
+from cloudnav.closed_loop import EpisodeConfig, EpisodeResult, StraightLine, run_episode  # noqa: E402
 from sim.robot import (  # noqa: E402
     DiffDriveBase,
     Lidar,

@@ -22,13 +22,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests" / "navigation" / "dynamic"))
+sys.path.insert(0, str(ROOT / "tests" / "app" / "navigation" / "crowd"))
 
 from crowd_world import CrowdWorld, free_points  # noqa: E402
 
-from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
-from app.navigation.dynamic.postprocess import interpolate  # noqa: E402
-from app.navigation.dynamic.reference import ReplanEveryLoop  # noqa: E402
+from app.navigation.crowd.baseline import ReplanEveryLoop  # noqa: E402
+from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
+from app.navigation.crowd.postprocess import interpolate  # noqa: E402
 from app.resources import default_datasets_dir  # noqa: E402
 from sim.robot.maps import load_map  # noqa: E402
 

@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import dijkstra
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from app.navigation.baselines_grid import astar_length, rastar  # noqa: E402
+from app.navigation.baselines.grid import astar_length, rastar  # noqa: E402
 from app.navigation.borderland import borderland_repair, initial_state  # noqa: E402
 from app.navigation.contract import PlanningProblem, risk_cost_grid  # noqa: E402
 from app.navigation.exceptions import NavigationError, NoPathFound  # noqa: E402

@@ -33,12 +33,12 @@ sys.path.insert(0, str(REPO / "bench"))
 import planning as grid_bench  # noqa: E402  (bench/planning.py)
 import planning_rrt as rrt_bench  # noqa: E402  (bench/planning_rrt.py)
 
-from app.mapdata.demo import helsinki_layers, milan_layers  # noqa: E402
 from app.navigation import PlanningProblem, riskastar  # noqa: E402
-from app.navigation.dynamic_rrt import DynamicRRTStar, DynamicRRTStarParams  # noqa: E402
-from app.navigation.ompl_rrt import ompl_rrtstar_subprocess  # noqa: E402
+from app.navigation.baselines.dynamic_rrtstar import DynamicRRTStar, DynamicRRTStarParams  # noqa: E402
+from app.navigation.baselines.rrtstar_ompl import ompl_rrtstar_subprocess  # noqa: E402
 from app.navigation.risk_integral import GridGeometry  # noqa: E402
 from app.navigation.riskrrtx import RiskRRTX  # noqa: E402
+from app.navigator.maps.formats.demo import helsinki_layers, milan_layers  # noqa: E402
 from app.riskmap.aircraft import get_aircraft  # noqa: E402
 from app.riskmap.assessment import MissionProfile, RiskParams, assess_risk  # noqa: E402
 
@@ -48,7 +48,7 @@ AIRCRAFT = "evo"
 
 def real_map(city: str, cell_m: float, *, hour: float | None = None, no_zones: bool = False,
              seed: int = 0) -> tuple[np.ndarray, float, str]:
-    """``(risk_per_h, cell_m, name)``: layers from app.mapdata.demo, then app.riskmap's assessment."""
+    """``(risk_per_h, cell_m, name)``: layers from app.navigator.maps.formats.demo, then the assessment."""
     kw: dict[str, object] = {"cell_size_m": cell_m}
     if hour is not None:
         kw["hour"] = hour
@@ -204,7 +204,7 @@ def main() -> None:
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
-    print("== real risk maps (app.mapdata demo layers -> app.riskmap.assess_risk) ==")
+    print("== real risk maps (app.navigator.maps.formats demo layers -> app.riskmap.assess_risk) ==")
     hel = real_map("helsinki", 5.0, hour=10.0)
     mil = real_map("milan", 20.0)
     for risk, _, name in (hel, mil):

@@ -26,8 +26,8 @@ from scipy.ndimage import gaussian_filter
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.navigation.dynamic_rrt import DynamicRRTStar, DynamicRRTStarParams  # noqa: E402
-from app.navigation.ompl_rrt import ompl_rrtstar_subprocess  # noqa: E402
+from app.navigation.baselines.dynamic_rrtstar import DynamicRRTStar, DynamicRRTStarParams  # noqa: E402
+from app.navigation.baselines.rrtstar_ompl import ompl_rrtstar_subprocess  # noqa: E402
 from app.navigation.risk_integral import (  # noqa: E402
     GridGeometry,
     segment_risk_integral_sampled,

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import shapely
 
-from app.mapdata.demo import HELSINKI_BBOX, helsinki_layers, milan_layers
-from app.mapdata.osm import read_osm_pbf
-from app.mapdata.population import population_from_raster, read_raster
+from app.navigator.maps.formats.demo import HELSINKI_BBOX, helsinki_layers, milan_layers
+from app.navigator.maps.formats.osm import read_osm_pbf
+from app.navigator.maps.formats.population import population_from_raster, read_raster
 from app.resources import default_datasets_dir
 from app.riskmap.geometry import MapGeometry
 from app.riskmap.layers import polygon_cell_overlaps, polygon_cell_overlaps_reference

@@ -32,8 +32,8 @@ from agents.common import AgentLinkConfig  # noqa: E402
 from agents.ground_robot.agent import RobotAgent  # noqa: E402
 from agents.ground_robot.control import LocalPlanProblem, PFMPEPCParams, local_goal_on_path, pfmpepc_plan  # noqa: E402
 from agents.ground_robot.control.reference import reference_plan  # noqa: E402
-from agents.ground_robot.navigation import NavigationParams, PathNavigator, predict_people  # noqa: E402
-from app.navigation.dynamic.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
+from agents.ground_robot.follower import NavigationParams, PathNavigator, predict_people  # noqa: E402
+from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
 from app.resources import default_datasets_dir  # noqa: E402
 from protocol import LinkState, encode  # noqa: E402
 from sim.robot import Pose2D  # noqa: E402

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from app.mapdata.demo import milan_layers
+from app.navigator.maps.formats.demo import milan_layers
 from app.riskmap import (
     AIRCRAFT_CATALOGUE,
     ELOS_PER_H,

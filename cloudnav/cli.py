@@ -174,7 +174,7 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
     if args.map:
         import numpy as np
 
-        from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, PathNavigator
+        from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator
         from sim.robot.world import disc_hits_cells
         from sim.world_driver import WorldDriver, build_world
 

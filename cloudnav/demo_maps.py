@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from app.mapdata.demo import HELSINKI_BBOX, MILAN_BBOX
+from app.navigator.maps.formats.demo import HELSINKI_BBOX, MILAN_BBOX
 
 __all__ = ["DEMO_AIRCRAFT", "demo_requests", "submit_demo_maps", "submit_demo_maps_in_background"]
 

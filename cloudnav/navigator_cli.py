@@ -18,10 +18,10 @@ from typing import Any
 def cmd_navigator(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from app.navigation.dynamic.planner import DynamicPlannerParams
-    from app.robotnav.core import NavigatorParams
-    from app.robotnav.service import NavigatorService
-    from app.robotnav.settings import RobotNavSettings
+    from app.navigation.crowd.planner import DynamicPlannerParams
+    from app.navigator.robots.core import NavigatorParams
+    from app.navigator.robots.service import NavigatorService
+    from app.navigator.robots.settings import RobotNavSettings
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings = RobotNavSettings()

@@ -38,15 +38,15 @@ def _error(msg: str) -> Exception:
 
 
 def load_map_file(path: Path, geometry_json: Path | None) -> Any:
-    """A :class:`~app.planning.maps.StoredRiskMap` from a GeoTIFF, a version folder or a .npy + geometry."""
-    from app.planning.maps import StoredRiskMap, read_local_map
+    """A :class:`~app.navigator.uav.maps.StoredRiskMap` from a GeoTIFF, a version folder or .npy+geometry."""
+    from app.navigator.uav.maps import StoredRiskMap, read_local_map
     from app.riskmap.geometry import MapGeometry
 
     if not path.exists():
         raise _error(f"--map: {path} does not exist")
     if path.is_dir():
         if (path / "bands.npz").is_file() and (path / "meta.json").is_file():
-            from app.riskjobs.repository import RiskMapRepository
+            from app.navigator.maps.repository import RiskMapRepository
 
             try:
                 return RiskMapRepository(path.parent).load(path.name)
@@ -131,10 +131,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from app.navigation import default_registry
-    from app.planning.exceptions import PlanRequestInvalid
-    from app.planning.jobs import mission_plan_text
-    from app.planning.requests import PlanCreate
-    from app.planning.service import execute_plan, resolve_plan, result_public
+    from app.navigator.uav.exceptions import PlanRequestInvalid
+    from app.navigator.uav.jobs import mission_plan_text
+    from app.navigator.uav.requests import PlanCreate
+    from app.navigator.uav.service import execute_plan, resolve_plan, result_public
 
     prog = _Progress(4, args.quiet)
     stored = load_map_file(Path(args.map), Path(args.geometry) if args.geometry else None)

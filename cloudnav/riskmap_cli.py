@@ -2,8 +2,8 @@
 
 The same validation and the same computation as the service (``POST /api/v1/riskmaps``): a request
 built from the options (or read with ``--request`` as the API's JSON body) goes through
-:func:`app.riskjobs.schema.validate_request` (local paths allowed) and
-:func:`app.riskjobs.build.compute_map`; the files are those of a stored map version.
+:func:`app.navigator.maps.schema.validate_request` (local paths allowed) and
+:func:`app.navigator.maps.build.compute_map`; the files are those of a stored map version.
 
 Examples::
 
@@ -38,7 +38,7 @@ def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
 
 
 def _dataset_or_path(value: str) -> dict[str, str]:
-    from app.riskjobs.schema import DATASETS
+    from app.navigator.maps.schema import DATASETS
 
     return {"dataset": value} if value in DATASETS else {"path": str(Path(value).expanduser().resolve())}
 
@@ -140,10 +140,10 @@ def build_request(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_riskmap(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from app.riskjobs.build import compute_map
-    from app.riskjobs.exceptions import InvalidJobRequest
-    from app.riskjobs.repository import write_version_files
-    from app.riskjobs.schema import JobLimits, validate_request
+    from app.navigator.maps.build import compute_map
+    from app.navigator.maps.exceptions import InvalidJobRequest
+    from app.navigator.maps.repository import write_version_files
+    from app.navigator.maps.schema import JobLimits, validate_request
     from app.riskmap import MapInputError, PhysicsInputError
 
     data_dir = Path(args.data).expanduser() if args.data else Settings().resolved_datasets_dir()

@@ -1,7 +1,7 @@
 """Thin Celery tasks of the plan service: ids in, result key out (CONVENTIONS §6).
 
 ``cloudnav.plan(plan_id)`` and ``cloudnav.plan_repair(repair_id)`` load their record, run the job of
-:mod:`app.planning.jobs` (which writes its result file last, atomically, under a deterministic key) and
+:mod:`app.navigator.uav.jobs` (which writes its result file last, atomically, under a deterministic key) and
 record the outcome. Both are idempotent (a finished job returns its key at once; a redelivered one
 recomputes the same result from the same seed), so they run with late acks: a worker killed mid-plan gets
 its job redelivered. Planning runs here, in worker processes, never in the API (OMPL holds the GIL).
@@ -35,7 +35,7 @@ def _plan_store() -> Iterator[tuple[Settings, Any]]:
 
 
 def _error(exc: Exception) -> dict[str, Any]:
-    from app.planning.exceptions import PlanRequestInvalid
+    from app.navigator.uav.exceptions import PlanRequestInvalid
 
     if isinstance(exc, PlanRequestInvalid):
         return {"cause": exc.cause, "field": exc.field, "message": exc.message}
@@ -52,8 +52,8 @@ def _summary(public: dict[str, Any]) -> dict[str, Any]:
 @shared_task(name="cloudnav.plan", acks_late=True, reject_on_worker_lost=True)
 def plan(plan_id: str) -> str | None:
     """Plan ``plan_id``; return the key of its result file (None if the request could not be served)."""
-    from app.planning.exceptions import PlanningServiceError
-    from app.planning.jobs import OFFLINE_REVISION, run_plan_job
+    from app.navigator.uav.exceptions import PlanningServiceError
+    from app.navigator.uav.jobs import OFFLINE_REVISION, run_plan_job
 
     with _plan_store() as (settings, plans):
         row = plans.get_plan(plan_id)
@@ -85,8 +85,8 @@ def plan(plan_id: str) -> str | None:
 @shared_task(name="cloudnav.plan_repair", acks_late=True, reject_on_worker_lost=True)
 def repair(repair_id: str) -> str | None:
     """Repair a plan on a new map version from its kept state; return the key of the repair's result."""
-    from app.planning.exceptions import PlanningServiceError
-    from app.planning.jobs import run_repair_job
+    from app.navigator.uav.exceptions import PlanningServiceError
+    from app.navigator.uav.jobs import run_repair_job
 
     with _plan_store() as (settings, plans):
         row = plans.get_repair(repair_id)

@@ -20,9 +20,9 @@ from typing import Any
 from celery import shared_task
 
 import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before create_schema)
-from app.riskjobs.jobs import JobRecord, JobState, advance
-from app.riskjobs.repository import RiskMapRepository
-from app.riskjobs.schema import JobLimits, validate_request
+from app.navigator.maps.jobs import JobRecord, JobState, advance
+from app.navigator.maps.repository import RiskMapRepository
+from app.navigator.maps.schema import JobLimits, validate_request
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
@@ -111,8 +111,8 @@ def run_job(job_id: str, settings: Settings) -> str:
 def _compute(
     job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo: RiskMapRepository, datasets: Path
 ) -> str:
-    from app.riskjobs.build import compute_map
-    from app.riskjobs.exceptions import InvalidJobRequest
+    from app.navigator.maps.build import compute_map
+    from app.navigator.maps.exceptions import InvalidJobRequest
     from app.riskmap import MapInputError, PhysicsInputError
 
     stop = threading.Event()

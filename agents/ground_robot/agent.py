@@ -6,7 +6,7 @@ by the waypoint follower), lets the velocity manager stop the base while the lin
 and sends the result to the driver. Telemetry carries the commanded velocity and the stop reason.
 
 With sensors (a driver that also offers ``latest_scan()`` and ``people_seen()``, e.g.
-``sim.world_driver.WorldDriver``) and a :class:`~agents.ground_robot.navigation.PathNavigator`, the agent
+``sim.world_driver.WorldDriver``) and a :class:`~agents.ground_robot.follower.PathNavigator`, the agent
 follows the newest global path the cloud sends on ``robot_key(id, "path")`` with the local planner
 (PF-MPEPC by default, its target the path pose at a lookahead, §9.2.2), runs the recovery sequence when
 the planner is blocked, stops when the nearest scan return ahead is closer than the safety distance,
@@ -30,8 +30,8 @@ import zenoh
 from agents.common import AgentLink, AgentLinkConfig
 from agents.ground_robot.docking import DockingController, DockingParams, DockPhase
 from agents.ground_robot.driver import BaseDriver
+from agents.ground_robot.follower import NavState, NavStep, PathNavigator
 from agents.ground_robot.lights import LightsInput, lights_for
-from agents.ground_robot.navigation import NavState, NavStep, PathNavigator
 from agents.ground_robot.recovery import Recovery, RecoveryAction, RecoveryParams
 from agents.ground_robot.velocity_manager import (
     VelocityDecision,

@@ -1,7 +1,7 @@
 """Risk-aware path planning (Ch. 4): the planning contract, riskA*, post-optimisation, Borderland,
 Dubins smoothing, grid baselines and the planner registry. Pure: no I/O, no globals."""
 
-from app.navigation.baselines_grid import astar_length, rastar
+from app.navigation.baselines.grid import astar_length, rastar
 from app.navigation.borderland import (
     BorderlandOutcome,
     GridPathState,

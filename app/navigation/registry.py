@@ -161,7 +161,7 @@ class PlannerRegistry:
 
 def default_registry() -> PlannerRegistry:
     """A fresh registry with the grid planners and every available plugin module's planners."""
-    from app.navigation.baselines_grid import register_planners as reg_grid
+    from app.navigation.baselines.grid import register_planners as reg_grid
 
     reg = PlannerRegistry()
     reg_grid(reg)

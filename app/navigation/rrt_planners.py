@@ -3,8 +3,8 @@
 This module is the plugin :data:`app.navigation.registry.PLUGIN_MODULES` looks for; it registers
 
 * ``riskrrtx`` — :class:`app.navigation.riskrrtx.RiskRRTX` (Algs. 4-8);
-* ``dynamic_rrtstar`` — :class:`app.navigation.dynamic_rrt.DynamicRRTStar` ([62]);
-* ``rrtstar_ompl`` — ``og.RRTstar`` with the risk objective (:mod:`app.navigation.ompl_rrt`).
+* ``dynamic_rrtstar`` — :class:`app.navigation.baselines.dynamic_rrtstar.DynamicRRTStar` ([62]);
+* ``rrtstar_ompl`` — ``og.RRTstar`` with the risk objective (:mod:`app.navigation.baselines.rrtstar_ompl`).
 
 Objective. Every planner minimises the time integral (4.16) of a cell field along the path,
 ``∫ f dt`` with ``dt = ds / cruise_speed_mps`` in hours. ``objective="risk_cost"`` (default) integrates
@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from app.navigation.baselines.dynamic_rrtstar import DynamicRRTStar, DynamicRRTStarParams
 from app.navigation.contract import (
     ParamValue,
     PlanningProblem,
@@ -43,7 +44,6 @@ from app.navigation.contract import (
     risk_cost_grid,
     success_result,
 )
-from app.navigation.dynamic_rrt import DynamicRRTStar, DynamicRRTStarParams
 from app.navigation.exceptions import (
     GoalBlocked,
     InvalidParameter,
@@ -111,7 +111,7 @@ class SamplingPlanner:
     """A sampling planner implementing the :class:`~app.navigation.contract.Planner` protocol.
 
     ``kind`` is ``"riskrrtx"``, ``"dynamic_rrtstar"`` or ``"rrtstar_ompl"``; ``rng`` drives the samples
-    (for OMPL it gives the seed, honoured once per process: see :mod:`app.navigation.ompl_rrt`).
+    (for OMPL it gives the seed, honoured once per process: see :mod:`app.navigation.baselines.rrtstar_ompl`).
     """
 
     name: str
@@ -168,7 +168,7 @@ class SamplingPlanner:
         self, problem: PlanningProblem, grid: FloatArray, geo: GridGeometry, start: FloatArray,
         goal: FloatArray, deadline_s: float, t0: float,
     ) -> PlanResult:
-        from app.navigation.ompl_rrt import ompl_rrtstar, ompl_rrtstar_subprocess
+        from app.navigation.baselines.rrtstar_ompl import ompl_rrtstar, ompl_rrtstar_subprocess
 
         p = self.params
         seed = int(self.rng.integers(1, 2**31 - 1))

@@ -1,7 +1,8 @@
 """Plan jobs and repairs in the durable store (tables on :class:`app.store.store.Base`).
 
 A record holds the request, the job status and the key of the result file; the results themselves (paths,
-profiles, repair state) live under ``data_dir/plans/<plan_id>`` (:mod:`app.planning.files`). Each write is
+profiles, repair state) live under ``data_dir/plans/<plan_id>`` (:mod:`app.navigator.uav.files`).
+Each write is
 one transaction.
 """
 

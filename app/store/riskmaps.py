@@ -2,7 +2,7 @@
 
 Importing this module registers the tables, so ``Store.create_schema()`` creates them: the risk-map
 route module and the worker task module import it. Every change is one transaction; a job's
-state changes go through :func:`app.riskjobs.jobs.advance` (the state machine), under a row lock
+state changes go through :func:`app.navigator.maps.jobs.advance` (the state machine), under a row lock
 where the database has one.
 """
 
@@ -16,7 +16,7 @@ from sqlalchemy import JSON, Float, Integer, String, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Mapped, Session, mapped_column, sessionmaker
 
-from app.riskjobs.jobs import JobRecord, JobState, advance
+from app.navigator.maps.jobs import JobRecord, JobState, advance
 from app.store.store import Base, Store
 
 __all__ = ["RiskJobEventRow", "RiskJobRow", "RiskJobStore", "RiskMapVersionRow"]

@@ -9,7 +9,8 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -219,10 +220,10 @@ def redis_url(tmp_path_factory):
     proc.wait(timeout=5)
 
 
-@pytest.fixture(scope="session")
-def system(tmp_path_factory, redis_url):
-    """The whole system, once per session: API, worker, two drones, a robot behind a link emulator."""
-    s = System(tmp_path_factory.mktemp("system"), redis_url)
+@contextmanager
+def running_system(root: Path, redis_url: str) -> Iterator[System]:
+    """The whole system: API, worker, two drones, a robot behind a link emulator; stopped on exit."""
+    s = System(root, redis_url)
     try:
         s.start_api()
         s.start_worker()
@@ -238,3 +239,17 @@ def system(tmp_path_factory, redis_url):
         raise
     finally:
         s.shutdown()
+
+
+@pytest.fixture(scope="session")
+def system(tmp_path_factory, redis_url):
+    """The whole system, once per session, shared by the tests that leave it as they found it."""
+    with running_system(tmp_path_factory.mktemp("system"), redis_url) as s:
+        yield s
+
+
+@pytest.fixture
+def own_system(tmp_path, redis_url):
+    """A whole system of the test's own, for a test that stops or restarts parts of it."""
+    with running_system(tmp_path, redis_url) as s:
+        yield s

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from app.navigation import PlanningProblem, polyline_pieces, riskastar
-from app.planning.qgc import import_plan
-from app.riskjobs.repository import RiskMapRepository, StoredRiskMap
+from app.navigator.maps.repository import RiskMapRepository, StoredRiskMap
+from app.navigator.uav.qgc import import_plan
 from app.riskmap.geometry import MapGeometry
 from tests.integration.conftest import TOKEN, wait_until
 

@@ -24,7 +24,7 @@ from tests.integration.conftest import TOKEN, Proc, wait_until
 pytestmark = pytest.mark.integration
 
 # ~780 x 780 m around Milan's Duomo at 10 m: 78 x 78 cells; ISTAT census population; the fictitious
-# no-fly square over Piazza del Duomo (app.mapdata.demo.milan_no_fly_zones)
+# no-fly square over Piazza del Duomo (app.navigator.maps.formats.demo.milan_no_fly_zones)
 SMALL = {
     "area": {"bbox": [9.185, 45.461, 9.195, 45.468]},
     "cell_size_m": 10,
@@ -97,9 +97,9 @@ def test_progress_events_arrive_in_order(small_job):
 
 
 def test_results_geotiff_stats_preview(system, small_job):
+    from app.navigator.maps.build import compute_map
+    from app.navigator.maps.schema import validate_request
     from app.resources import default_datasets_dir
-    from app.riskjobs.build import compute_map
-    from app.riskjobs.schema import validate_request
     from app.riskmap import MapGeometry
 
     job, _ = small_job

@@ -19,9 +19,9 @@ import zenoh
 from scipy.ndimage import label
 from shapely.geometry import LineString, Point
 
-from app.navigation.dynamic.occupancy import SearchSpace
-from app.robotnav.maps import load_map
-from app.robotnav.service import zenoh_client_config
+from app.navigation.crowd.occupancy import SearchSpace
+from app.navigator.robots.maps import load_map
+from app.navigator.robots.service import zenoh_client_config
 from protocol import (
     LinkReport,
     LinkState,

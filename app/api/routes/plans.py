@@ -1,6 +1,6 @@
 """Plan routes: risk-aware planning jobs on stored risk maps, repairs on new map versions, ``.plan`` export.
 
-Thin: validate (pydantic for types and ranges, :mod:`app.planning.service` for what needs the map or the
+Thin: validate (pydantic for types and ranges, :mod:`app.navigator.uav.service` for what needs the map or the
 planner registry), record the job, hand it to a worker, return 202 with the job resource. Planning never
 runs in the API process (OMPL holds the GIL). 422 bodies have FastAPI's shape: ``detail[0].loc`` names the
 field, ``detail[0].type`` the cause (``start_outside_map``, ``goal_forbidden``, ``unknown_planner`` ...).
@@ -19,12 +19,12 @@ import app.store.plans as _plan_tables  # noqa: F401  (registers the plan tables
 from app.api.auth import Principal, Role
 from app.api.deps import CeleryDep, Reader, SettingsDep, StoreDep, require
 from app.navigation import default_registry
-from app.planning.exceptions import PlanningServiceError, PlanRequestInvalid, StateMissing
-from app.planning.files import PlanFiles
-from app.planning.jobs import OFFLINE_REVISION
-from app.planning.maps import open_map_repository
-from app.planning.requests import PlanCreate, RepairCreate
-from app.planning.service import load_map, prepare_repair, resolve_plan
+from app.navigator.uav.exceptions import PlanningServiceError, PlanRequestInvalid, StateMissing
+from app.navigator.uav.files import PlanFiles
+from app.navigator.uav.jobs import OFFLINE_REVISION
+from app.navigator.uav.maps import open_map_repository
+from app.navigator.uav.requests import PlanCreate, RepairCreate
+from app.navigator.uav.service import load_map, prepare_repair, resolve_plan
 from app.settings import Settings
 from app.store.plans import PlanRow, PlanStore, RepairRow
 
@@ -159,7 +159,7 @@ def get_mission_plan(plan_id: str, store: StoreDep, settings: SettingsDep, _: Re
             summary="The risk map of a version as an image, one block of pixels per cell, row 0 north")
 def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader,
                     version: str | None = Query(default=None, max_length=80)) -> Response:
-    from app.mapdata.outputs import render_preview
+    from app.navigator.maps.formats.outputs import render_preview
 
     row = _plan_or_404(PlanStore(store), plan_id)
     try:

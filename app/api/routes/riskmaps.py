@@ -22,10 +22,16 @@ import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before c
 from app.api.auth import READ_ROLES, authenticate
 from app.api.deps import CeleryDep, Commander, Reader, SettingsDep, StoreDep
 from app.api.streaming import run_until_disconnect
-from app.riskjobs.exceptions import InvalidJobRequest
-from app.riskjobs.jobs import JobRecord, JobState, advance
-from app.riskjobs.repository import RiskMapRepository
-from app.riskjobs.schema import JobLimits, PopulationIn, RiskMapRequestIn, validate_request, with_population
+from app.navigator.maps.exceptions import InvalidJobRequest
+from app.navigator.maps.jobs import JobRecord, JobState, advance
+from app.navigator.maps.repository import RiskMapRepository
+from app.navigator.maps.schema import (
+    JobLimits,
+    PopulationIn,
+    RiskMapRequestIn,
+    validate_request,
+    with_population,
+)
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore

@@ -24,10 +24,10 @@ from app.api.auth import READ_ROLES, authenticate
 from app.api.deps import Commander, FleetDep, Reader
 from app.api.streaming import run_until_disconnect
 from app.fleet.service import FleetService
-from app.robotnav.maps import MapError, RobotMap, load_map, map_png
-from app.robotnav.service import NAV_EVENT_KEY
-from app.robotnav.settings import RobotNavSettings
-from app.robotnav.view import RobotNavView
+from app.navigator.robots.maps import MapError, RobotMap, load_map, map_png
+from app.navigator.robots.service import NAV_EVENT_KEY
+from app.navigator.robots.settings import RobotNavSettings
+from app.navigator.robots.view import RobotNavView
 from protocol import Event, NavGoal, Pose, RobotControl, RobotPath, RobotScan, robot_key, robot_pattern
 
 router = APIRouter(prefix="/api/v1", tags=["robot navigation"])

@@ -12,7 +12,7 @@ import pytest
 from agents.common import AgentLinkConfig
 from agents.ground_robot.agent import RobotAgent
 from agents.ground_robot.control import PFMPEPCParams
-from agents.ground_robot.navigation import NavigationParams, PathNavigator
+from agents.ground_robot.follower import NavigationParams, PathNavigator
 from agents.ground_robot.velocity_manager import StopReason, VelocitySource
 from protocol import (
     CommandRequest,

@@ -11,8 +11,8 @@ import pytest
 from shapely.geometry import LineString, Point
 
 from agents.ground_robot.docking import DockingController, DockingParams, DockPhase, pre_dock_pose
+from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, NavState, PathNavigator
 from agents.ground_robot.lights import LightsInput, LightsParams, lights_for, path_bend_rad
-from agents.ground_robot.navigation import LocalPlannerKind, NavigationParams, NavState, PathNavigator
 from agents.ground_robot.recovery import SEQUENCE, Recovery, RecoveryAction, RecoveryParams
 from sim.robot import DiffDriveBase, Lidar, LidarConfig, Pose2D, RobotWorld, grid_from_rectangles
 

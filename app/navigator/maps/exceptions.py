@@ -1,0 +1,31 @@
+"""Typed exceptions of ``app.navigator.maps``. Validation errors name the failing ``field`` and the
+``reason``."""
+
+from __future__ import annotations
+
+__all__ = ["InvalidJobRequest", "InvalidTransition", "RiskJobError"]
+
+
+class RiskJobError(Exception):
+    """Base class of every error raised by ``app.navigator.maps``."""
+
+
+class InvalidJobRequest(RiskJobError, ValueError):
+    """A risk-map request is invalid.
+
+    Parameters
+    ----------
+    field : str
+        Dotted path of the failing field in the request body, e.g. ``"area.polygon.coordinates"``.
+    reason : str
+        Human-readable reason.
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class InvalidTransition(RiskJobError):
+    """A job state change the state machine does not allow (e.g. succeeded -> running)."""

@@ -1,0 +1,60 @@
+"""``cloudnav riskmap``: the same map as the service from local files, clear errors, exit status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import rasterio
+
+from app.navigator.maps.build import compute_map
+from app.navigator.maps.schema import validate_request
+
+ARGS = [
+    "--bbox",
+    "9.188,45.463,9.192,45.466",
+    "--aircraft",
+    "evo",
+    "--demo-zones",
+    "milan",
+    "--samples",
+    "3000",
+]
+
+
+def run(*args: str):
+    return subprocess.run(
+        [sys.executable, "-m", "cloudnav", "riskmap", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_writes_the_same_map_as_the_service(tmp_path, datasets):
+    census = datasets / "population" / "milan_istat2021_500m.geojson"
+    out = tmp_path / "out"
+    r = run(*ARGS, "--population", f"census:{census}", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "risk map" in r.stderr and "100%" in r.stderr  # the progress bar
+    meta = json.loads((out / "meta.json").read_text())
+    # the service's request for the same inputs, with the named dataset instead of the path
+    body = meta["inputs"]
+    assert Path(body["sources"]["population"]["path"]).resolve() == census.resolve()
+    body["sources"]["population"] = {"kind": "census", "dataset": "milan_istat2021"}
+    ref = compute_map(validate_request(body), datasets)
+    with rasterio.open(out / "raster.tif") as ds:
+        np.testing.assert_array_equal(ds.read(1), ref.total_per_h)
+        assert ds.crs is not None and ds.descriptions[0] == "total"
+    assert (out / "preview.png").stat().st_size > 1000
+    assert json.loads((out / "stats.json").read_text())["bands"]["total"]["max"] > 0
+
+
+def test_cli_errors_name_the_field(tmp_path):
+    r = run(*ARGS, "--aircraft", "zeppelin", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "aircraft: unknown aircraft 'zeppelin'" in r.stderr
+    r = run(*ARGS, "--altitude", "-5", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "altitude_m.mean" in r.stderr
+    r = run("--bbox", "1,2,3", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--bbox" in r.stderr
+    assert not (tmp_path / "x").exists()
