@@ -1,54 +1,23 @@
 // CloudNav operator dashboard: live fleet map, fleet table, alerts, commands. No external resources.
-"use strict";
+// Every string from an agent (ids, modes, messages) is written as text, never parsed as HTML.
+import { $, api, boot, detail, el, fitCanvas, showStreamState, stream } from "/static/common.js";
 
-const state = { agents: new Map(), trails: new Map(), selected: null, view: null, ws: null, retry: 0 };
-const $ = (id) => document.getElementById(id);
+const state = { agents: new Map(), trails: new Map(), selected: null, view: null, stream: null };
 const keyOf = (a) => `${a.kind}/${a.id}`;
-
-function token() {
-  const m = location.hash.match(/token=([^&]+)/);
-  if (m) { sessionStorage.setItem("cloudnav.token", decodeURIComponent(m[1])); history.replaceState(null, "", location.pathname); }
-  return sessionStorage.getItem("cloudnav.token");
-}
-
-function askToken() {
-  $("token-form").hidden = false;
-  $("token-form").onsubmit = (e) => {
-    e.preventDefault();
-    sessionStorage.setItem("cloudnav.token", $("token-input").value.trim());
-    $("token-form").hidden = true;
-    connect();
-  };
-}
 
 // ------------------------------------------------------------------ stream
 function connect() {
-  const t = token();
-  if (!t) { askToken(); return; }
-  const proto = location.protocol === "https:" ? "wss" : "ws";
-  const ws = new WebSocket(`${proto}://${location.host}/api/v1/fleet?token=${encodeURIComponent(t)}`);
-  state.ws = ws;
-  ws.onopen = () => { state.retry = 0; setStream(true); };
-  ws.onmessage = (ev) => handle(JSON.parse(ev.data));
-  ws.onclose = (ev) => {
-    setStream(false);
-    if (ev.code === 4401 || ev.code === 4403 || ev.code === 1008) { sessionStorage.removeItem("cloudnav.token"); askToken(); return; }
-    const delay = Math.min(10000, 500 * 2 ** state.retry++);
-    setTimeout(connect, delay);
-  };
+  if (state.stream) state.stream.close();
+  state.stream = stream("/api/v1/fleet", { onMessage: handle, onState: setStream });
 }
 
-function setStream(on) {
-  const el = $("stream-state");
-  el.textContent = on ? "live" : "offline";
-  el.className = "pill " + (on ? "pill-on" : "pill-off");
-}
+function setStream(on) { showStreamState($("stream-state"), on); }
 
 function handle(msg) {
   if (msg.type === "snapshot") {
     state.agents.clear();
     msg.agents.forEach(upsert);
-    $("alerts").innerHTML = "";
+    $("alerts").replaceChildren();
     (msg.events || []).slice().reverse().forEach(addAlert);
   } else if (msg.type === "delta") {
     msg.agents.forEach(upsert);
@@ -80,33 +49,69 @@ function upsert(a) {
 // ------------------------------------------------------------------- table
 function fmt(x, d = 1) { return x == null || Number.isNaN(x) ? "–" : Number(x).toFixed(d); }
 
+// the words next to an agent's own mode strings (those are shown as sent)
+const CONTINGENCY = { hold: "link lost: holding position", return: "link lost: returning home", land: "link lost: landing" };
+
+function modeText(a) {
+  const t = a.telemetry || {};
+  const parts = [t.mode || "–"];
+  if (a.kind === "uav") {
+    if (t.armed) parts.push("armed");
+    if (t.contingency) parts.push(CONTINGENCY[t.contingency] ? `${CONTINGENCY[t.contingency]} (${t.contingency})` : t.contingency);
+  } else if (t.stop_reason) {
+    parts.push(`stopped: ${t.stop_reason}`);
+  }
+  return parts.join(" · ");
+}
+
+// rows are updated in place (not rebuilt), so a tap on a row is not lost to a telemetry update
+const rowsByKey = new Map();
+
+function row(k) {
+  let tr = rowsByKey.get(k);
+  if (!tr) {
+    tr = el("tr", "", { dataset: { agent: k } });
+    const linkCell = el("td", "", { className: "link" });
+    linkCell.append(el("span"));
+    tr.append(el("td", "", { className: "id" }), el("td", "", { className: "kind" }), el("td", "", { className: "mode" }),
+              el("td", "", { className: "motion" }), el("td", "", { className: "battery" }), linkCell,
+              el("td", "", { className: "rtt" }));
+    tr.addEventListener("click", () => select(k));
+    rowsByKey.set(k, tr);
+  }
+  return tr;
+}
+
+function setText(node, text) { if (node.textContent !== text) node.textContent = text; }
+
 function renderTable() {
   const body = $("fleet").querySelector("tbody");
-  const rows = [...state.agents.values()].sort((a, b) => keyOf(a).localeCompare(keyOf(b)));
-  body.innerHTML = "";
-  for (const a of rows) {
-    const t = a.telemetry || {};
-    const tr = document.createElement("tr");
-    tr.dataset.agent = keyOf(a);
-    if (state.selected === keyOf(a)) tr.className = "selected";
-    const motion = a.kind === "uav" ? `${fmt(t.alt_rel_m)} m` : `${fmt(t.v_mps, 2)} m/s`;
-    const mode = a.kind === "uav" ? `${t.mode || "–"}${t.armed ? " · armed" : ""}${t.contingency ? " · " + t.contingency : ""}`
-                                  : `${t.mode || "–"}${t.stop_reason ? " · " + t.stop_reason : ""}`;
-    const link = a.link.state;
-    tr.innerHTML = `<td class="id">${a.id}</td><td>${a.kind}</td><td class="mode">${mode}</td><td>${motion}</td>` +
-      `<td class="battery">${fmt(t.battery_pct, 0)}%</td>` +
-      `<td class="link" data-state="${link}"><span class="link-${link}">${link}</span></td>` +
-      `<td class="rtt">${a.link.rtt_ms == null ? "–" : fmt(a.link.rtt_ms, 0) + " ms"}</td>`;
-    tr.onclick = () => select(keyOf(a));
-    body.appendChild(tr);
-  }
+  const agents = [...state.agents.values()].sort((a, b) => keyOf(a).localeCompare(keyOf(b)));
+  const rows = agents.map((a) => {
+    const k = keyOf(a), t = a.telemetry || {}, tr = row(k);
+    const [id, kind, mode, motion, battery, link, rtt] = tr.children;
+    tr.className = state.selected === k ? "selected" : "";
+    setText(id, a.id);
+    setText(kind, a.kind === "uav" ? "drone" : a.kind);
+    setText(mode, modeText(a));
+    setText(motion, a.kind === "uav" ? `${fmt(t.alt_rel_m)} m` : `${fmt(t.v_mps, 2)} m/s`);
+    setText(battery, `${fmt(t.battery_pct, 0)}%`);
+    link.dataset.state = a.link.state;
+    link.firstChild.className = `link-${a.link.state}`;
+    setText(link.firstChild, a.link.state);
+    setText(rtt, a.link.rtt_ms == null ? "–" : fmt(a.link.rtt_ms, 0) + " ms");
+    return tr;
+  });
+  for (const [k, tr] of rowsByKey) if (!state.agents.has(k)) { tr.remove(); rowsByKey.delete(k); }
+  const same = rows.length === body.children.length && rows.every((tr, i) => body.children[i] === tr);
+  if (!same) body.replaceChildren(...rows);
 }
 
 function renderBanner() {
   const bad = [...state.agents.values()].filter((a) => a.link.state !== "connected");
-  const el = $("banner");
-  el.hidden = bad.length === 0;
-  el.textContent = bad.map((a) => `${a.id}: link ${a.link.state}`).join(" · ");
+  const b = $("banner");
+  b.hidden = bad.length === 0;
+  b.textContent = bad.map((a) => `${a.id}: link ${a.link.state}`).join(" · ");
 }
 
 function addAlert(ev) {
@@ -134,22 +139,23 @@ async function command(name) {
   const a = state.agents.get(state.selected);
   if (!a) return;
   const params = name === "takeoff" ? { altitude_m: 30 } : {};
-  const path = a.kind === "uav" ? `vehicles/${a.id}` : `robots/${a.id}`;
-  $("command-result").textContent = `${name}: sending…`;
+  const path = a.kind === "uav" ? `vehicles/${encodeURIComponent(a.id)}` : `robots/${encodeURIComponent(a.id)}`;
+  const out = $("command-result");
+  out.textContent = `${name}: sending…`;
   try {
-    const r = await fetch(`/api/v1/${path}/commands`, {
+    const r = await api(`/api/v1/${path}/commands`, {
       method: "POST",
-      headers: { "Content-Type": "application/json", Authorization: `Bearer ${token()}` },
+      headers: { "Content-Type": "application/json" },
       body: JSON.stringify({ name, params }),
     });
     const body = await r.json();
-    $("command-result").textContent = `${name}: ${r.status} ${body.result || ""} ${body.message || JSON.stringify(body.detail || "")}`;
+    out.textContent = `${name}: ${r.status} ${body.result || ""} ${body.message || (body.detail ? detail(body) : "")}`;
   } catch (e) {
-    $("command-result").textContent = `${name}: ${e}`;
+    out.textContent = `${name}: ${e.message || e}`;
   }
 }
 
-document.querySelectorAll("#commands button").forEach((b) => { b.onclick = () => command(b.dataset.cmd); });
+document.querySelectorAll("#commands button").forEach((b) => b.addEventListener("click", () => command(b.dataset.cmd)));
 
 // --------------------------------------------------------------------- map
 const COLORS = { connected: "#37c871", degraded: "#f0b429", disconnected: "#ef4e4e" };
@@ -165,29 +171,51 @@ function fitView(points) {
   return state.view;
 }
 
+// an agent's label beside its marker, on the first side where it overlaps no label drawn before
+function label(g, text, x, y, W, H, placed) {
+  const tw = g.measureText(text).width;
+  const spots = [[x + 10, y - 8], [x + 10, y + 18], [x - 10 - tw, y - 8], [x - 10 - tw, y + 18]];
+  const box = ([lx, ly]) => ({ x0: lx - 2, x1: lx + tw + 2, y0: ly - 12, y1: ly + 3 });
+  const free = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H
+    && placed.every((q) => b.x1 < q.x0 || b.x0 > q.x1 || b.y1 < q.y0 || b.y0 > q.y1);
+  const spot = spots.find((sp) => free(box(sp))) || spots[0];
+  placed.push(box(spot));
+  g.fillStyle = "#dce6ef";
+  g.fillText(text, spot[0], spot[1]);
+}
+
 function draw() {
-  const c = $("map"), g = c.getContext("2d");
-  g.fillStyle = "#0b1219"; g.fillRect(0, 0, c.width, c.height);
+  const c = $("map");
+  if (!c.clientWidth || !c.clientHeight) { requestAnimationFrame(draw); return; }
+  const { ctx: g, w: W, h: H } = fitCanvas(c);   // drawn in CSS pixels
+  g.fillStyle = "#0b1219"; g.fillRect(0, 0, W, H);
   const pts = [...state.agents.values()].map(position).filter(Boolean);
   const markers = [];
-  if (pts.length) {
+  g.font = "12px system-ui, sans-serif";
+  if (!pts.length) {
+    g.fillStyle = "#8aa0b4";
+    g.fillText(state.agents.size ? "no agent reports a position yet" : "waiting for the fleet…", 16, 28);
+  } else {
     const v = fitView(pts);
     const midLat = (v.minLat + v.maxLat) / 2;
     const mPerDegLat = 111320, mPerDegLon = 111320 * Math.cos(midLat * Math.PI / 180);
     const wM = (v.maxLon - v.minLon) * mPerDegLon, hM = (v.maxLat - v.minLat) * mPerDegLat;
-    const s = Math.min(c.width / wM, c.height / hM);
-    const ox = (c.width - wM * s) / 2, oy = (c.height - hM * s) / 2;
-    const px = ([la, lo]) => [ox + (lo - v.minLon) * mPerDegLon * s, c.height - oy - (la - v.minLat) * mPerDegLat * s];
+    const s = Math.min(W / wM, H / hM);
+    const ox = (W - wM * s) / 2, oy = (H - hM * s) / 2;
+    const px = ([la, lo]) => [ox + (lo - v.minLon) * mPerDegLon * s, H - oy - (la - v.minLat) * mPerDegLat * s];
     // grid every 50 m
     g.strokeStyle = "#16222e"; g.lineWidth = 1;
-    for (let x = 0; x < wM; x += 50) { g.beginPath(); g.moveTo(ox + x * s, 0); g.lineTo(ox + x * s, c.height); g.stroke(); }
-    for (let y = 0; y < hM; y += 50) { g.beginPath(); g.moveTo(0, c.height - oy - y * s); g.lineTo(c.width, c.height - oy - y * s); g.stroke(); }
-    g.fillStyle = "#8aa0b4"; g.font = "12px system-ui"; g.fillRect(16, c.height - 20, 50 * s, 3); g.fillText("50 m", 16, c.height - 26);
+    for (let x = 0; x < wM; x += 50) { g.beginPath(); g.moveTo(ox + x * s, 0); g.lineTo(ox + x * s, H); g.stroke(); }
+    for (let y = 0; y < hM; y += 50) { g.beginPath(); g.moveTo(0, H - oy - y * s); g.lineTo(W, H - oy - y * s); g.stroke(); }
+    g.fillStyle = "#8aa0b4"; g.fillRect(16, H - 20, 50 * s, 3); g.fillText("50 m", 16, H - 26);
+    // labels keep clear of every marker, and of the labels drawn before them
+    const placed = [...state.agents.values()].map(position).filter(Boolean).map(px)
+      .map(([x, y]) => ({ x0: x - 7, x1: x + 7, y0: y - 11, y1: y + 8 }));
     for (const [k, a] of state.agents) {
       const p = position(a);
       if (!p) continue;
       const trail = state.trails.get(k) || [];
-      g.strokeStyle = "#2b4156"; g.beginPath();
+      g.strokeStyle = "#2b4156"; g.lineWidth = 1; g.beginPath();
       trail.forEach((q, i) => { const [x, y] = px(q); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
       g.stroke();
       const [x, y] = px(p);
@@ -201,7 +229,7 @@ function draw() {
         g.beginPath(); g.arc(x, y, 7, 0, 2 * Math.PI); g.fill(); g.stroke();
         const th = t.theta_rad || 0; g.strokeStyle = color; g.beginPath(); g.moveTo(x, y); g.lineTo(x + 12 * Math.cos(th), y - 12 * Math.sin(th)); g.stroke();
       }
-      g.fillStyle = "#dce6ef"; g.fillText(a.id + (a.kind === "uav" ? ` ${fmt(t.alt_rel_m, 0)} m` : ""), x + 10, y - 8);
+      label(g, a.id + (a.kind === "uav" ? ` ${fmt(t.alt_rel_m, 0)} m` : ""), x, y, W, H, placed);
       markers.push({ key: k, x: Math.round(x * 10) / 10, y: Math.round(y * 10) / 10, link: a.link.state });
     }
   }
@@ -209,5 +237,17 @@ function draw() {
   requestAnimationFrame(draw);
 }
 
-connect();
+// tap or click a marker on the map to select that agent
+$("map").addEventListener("click", (e) => {
+  const r = $("map").getBoundingClientRect();
+  const x = e.clientX - r.left, y = e.clientY - r.top;
+  let best = null, bestD = 24;
+  for (const m of JSON.parse($("map").dataset.markers || "[]")) {
+    const d = Math.hypot(m.x - x, m.y - y);
+    if (d < bestD) { best = m.key; bestD = d; }
+  }
+  if (best) select(best);
+});
+
+boot(connect);
 requestAnimationFrame(draw);

@@ -1,47 +1,25 @@
 // CloudNav risk-map viewer: pick a map version, show one band (total, the four events, the layers),
 // a colour scale with the ELOS marked, hover a cell to read every band's value. No external resources.
-"use strict";
+// Every string from the API or a map file (labels, ids, names) is written as text, never parsed as HTML.
+import { $, AuthError, apiJson, apiOk, boot, download, el, fitCanvas, hashParams } from "/static/common.js";
 
 const ELOS = 1e-6;
 const LOG_MIN = 1e-10, LOG_MAX = 1e-4;
-const RISK = [["total", "total (merged, 3.16)"], ["ballistic", "ballistic"], ["glide", "uncontrolled glide"],
-              ["parachute", "parachute"], ["flyaway", "fly-away"], ["differential", "differential (4.10)"]];
-const LAYERS = [["population_density_ppl_per_m2", "population [people/m²]"], ["obstacle_height_m", "obstacles [m]"],
-                ["sheltering", "sheltering (0-10)"], ["no_fly", "no-fly zones"], ["coverage", "coverage (0-10)"]];
+const RISK = [["total", "total: all failure modes together (3.16)"], ["ballistic", "ballistic fall"],
+              ["glide", "uncontrolled glide"], ["parachute", "descent under parachute"], ["flyaway", "fly-away"],
+              ["differential", "change from the previous version (4.10)"]];
+const LAYERS = [["population_density_ppl_per_m2", "population [people/m²]"], ["obstacle_height_m", "obstacle height [m]"],
+                ["sheltering", "sheltering by buildings and trees (0–10)"], ["no_fly", "no-fly zones"],
+                ["coverage", "radio coverage (0–10)"]];
 const UNITS = { total: "/h", ballistic: "/h", glide: "/h", parachute: "/h", flyaway: "/h" };
 const VIRIDIS = [[0, 68, 1, 84], [0.13, 71, 44, 122], [0.25, 59, 81, 139], [0.38, 44, 113, 142], [0.5, 33, 144, 141],
                  [0.63, 39, 173, 129], [0.75, 92, 200, 99], [0.88, 170, 220, 50], [1, 253, 231, 37]];
 
-const state = { job: null, bands: {}, band: "total", rows: 0, cols: 0, scale: 1, token: null, versions: [] };
-const $ = (id) => document.getElementById(id);
+const state = { job: null, bands: {}, band: "total", rows: 0, cols: 0, scale: 1, versions: [] };
 
-function token() {
-  const m = location.hash.match(/token=([^&]+)/);
-  if (m) sessionStorage.setItem("cloudnav.token", decodeURIComponent(m[1]));
-  return sessionStorage.getItem("cloudnav.token");
-}
-function wantedVersion() {
-  const m = location.hash.match(/version=([^&]+)/);
-  return m ? decodeURIComponent(m[1]) : null;
-}
+function wantedVersion() { return hashParams().get("version"); }
 function banner(text) { const b = $("banner"); b.hidden = !text; b.textContent = text || ""; }
-
-async function api(path, binary = false) {
-  const r = await fetch(path, { headers: { Authorization: `Bearer ${state.token}` } });
-  if (r.status === 401 || r.status === 403) { sessionStorage.removeItem("cloudnav.token"); askToken(); throw new Error("not authorised"); }
-  if (!r.ok) throw new Error(`${path}: HTTP ${r.status}`);
-  return binary ? r : r.json();
-}
-
-function askToken() {
-  $("token-form").hidden = false;
-  $("token-form").onsubmit = (e) => {
-    e.preventDefault();
-    sessionStorage.setItem("cloudnav.token", $("token-input").value.trim());
-    $("token-form").hidden = true;
-    start();
-  };
-}
+function failed(err) { if (!(err instanceof AuthError)) banner(String(err.message || err)); }
 
 // ------------------------------------------------------------------ colours
 function viridis(t) {
@@ -102,18 +80,22 @@ function draw() {
   drawScale(r);
 }
 
+const SCALE_TITLE = { differential: "change", population_density_ppl_per_m2: "people / m²", obstacle_height_m: "height [m]",
+                      sheltering: "sheltering", no_fly: "no-fly", coverage: "coverage" };
+
 function drawScale(r) {
   const cv = $("scale");
-  const ctx = cv.getContext("2d");
-  const H = cv.height, top = 24, bottom = H - 12, x0 = 8, w = 18;
-  ctx.clearRect(0, 0, cv.width, H);
+  cv.style.height = `${Math.max(240, $("map").clientHeight)}px`;   // as tall as the map is shown
+  const { ctx, w: W, h: H } = fitCanvas(cv);
+  const top = 24, bottom = H - 12, x0 = 6, w = 14;
+  ctx.clearRect(0, 0, W, H);
   for (let y = top; y < bottom; y++) {
     const [R, G, B] = viridis(1 - (y - top) / (bottom - top - 1));
     ctx.fillStyle = `rgb(${R | 0},${G | 0},${B | 0})`;
     ctx.fillRect(x0, y, w, 1);
   }
   ctx.fillStyle = "#1d2430"; ctx.font = "11px sans-serif";
-  ctx.fillText(isRisk(state.band) ? "P_casualty [1/h]" : state.band.slice(0, 18), 2, 12);
+  ctx.fillText(isRisk(state.band) ? "P_casualty [1/h]" : SCALE_TITLE[state.band] || state.band, 2, 12);
   const ypos = (v) => top + (1 - norm(r, v)) * (bottom - top - 1);
   const ticks = r.log ? [1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4] : [0, 0.25, 0.5, 0.75, 1].map((t) => r.lo + t * (r.hi - r.lo));
   for (const t of ticks) {
@@ -125,7 +107,7 @@ function drawScale(r) {
     const y = ypos(ELOS);
     ctx.fillStyle = "#e00000";
     ctx.fillRect(x0 - 4, y - 1, w + 10, 3);
-    ctx.fillText("ELOS", x0 + w + 42, y + 4);
+    ctx.fillText("ELOS", x0 + w + 38, y + 4);
   }
   cv.dataset.elos = r.log ? "shown" : "";
 }
@@ -138,9 +120,9 @@ function fmt(v) {
 
 function hover(ev) {
   if (!state.job) return;
-  const rect = $("map").getBoundingClientRect();
-  const c = Math.floor((ev.clientX - rect.left) / state.scale);
-  const r = Math.floor((ev.clientY - rect.top) / state.scale);
+  const rect = $("map").getBoundingClientRect();   // the map may be shown smaller than drawn (a phone)
+  const c = Math.floor((ev.clientX - rect.left) * state.cols / rect.width);
+  const r = Math.floor((ev.clientY - rect.top) * state.rows / rect.height);
   if (r < 0 || c < 0 || r >= state.rows || c >= state.cols) return;
   const i = r * state.cols + c;
   const lines = [`cell row ${r}, col ${c}`];
@@ -149,7 +131,7 @@ function hover(ev) {
     if (!vals) continue;
     const v = vals[i];
     const txt = isRisk(b) && v < 0 ? "forbidden" : fmt(v) + (UNITS[b] ? " " + UNITS[b] : "");
-    const flag = isRisk(b) && v > ELOS ? "  > ELOS" : "";
+    const flag = isRisk(b) && v > ELOS ? "  above the accepted risk (ELOS)" : "";
     lines.push(`${b === state.band ? "▶ " : "  "}${label}: ${txt}${flag}`);
   }
   const ro = $("readout");
@@ -161,70 +143,57 @@ function hover(ev) {
 // ------------------------------------------------------------------ controls
 function bandControls() {
   for (const [id, list] of [["risk-bands", RISK], ["layer-bands", LAYERS]]) {
-    const box = $(id);
-    box.innerHTML = "";
-    for (const [b, label] of list) {
+    $(id).replaceChildren(...list.map(([b, label]) => {
       const present = b in state.bands;
-      const l = document.createElement("label");
-      l.className = present ? "" : "disabled";
-      const input = document.createElement("input");
-      input.type = "radio"; input.name = "band"; input.value = b; input.disabled = !present;
+      const l = el("label", "", { className: present ? "" : "disabled" });
+      const input = el("input", "", { type: "radio", name: "band", value: b, dataset: { testid: `band-${b}` } });
+      input.disabled = !present;
       input.checked = b === state.band;
-      input.dataset.testid = `band-${b}`;
-      input.onchange = () => { state.band = b; draw(); };
-      l.append(input, " " + label);
-      box.append(l);
-    }
+      input.addEventListener("change", () => { state.band = b; draw(); });
+      l.append(input, " " + label + (present ? "" : " (not in this version)"));
+      return l;
+    }));
   }
 }
 
 function info(job) {
   const dl = $("info");
-  dl.innerHTML = "";
   const g = job.geometry || {};
   const t = (job.stats && job.stats.bands && job.stats.bands.total) || {};
   const rows = [
     ["id", job.id], ["label", job.label || "–"], ["aircraft", job.aircraft ? job.aircraft.name : "–"],
     ["grid", `${g.rows} × ${g.cols} cells of ${g.cell_size_m} m`],
     ["anchor", `${(+g.anchor_lat_deg).toFixed(5)}, ${(+g.anchor_lon_deg).toFixed(5)}`],
-    ["total min/max/mean", `${fmt(t.min)} / ${fmt(t.max)} / ${fmt(t.mean)} /h`],
-    ["above ELOS", t.share_above_elos == null ? "–" : `${(100 * t.share_above_elos).toFixed(1)} % of allowed cells`],
-    ["forbidden", job.stats ? `${(100 * job.stats.forbidden_share).toFixed(1)} %` : "–"],
+    ["total risk lowest / highest / mean", `${fmt(t.min)} / ${fmt(t.max)} / ${fmt(t.mean)} /h`],
+    ["above the accepted risk (ELOS)", t.share_above_elos == null ? "–" : `${(100 * t.share_above_elos).toFixed(1)} % of the allowed cells`],
+    ["forbidden (no-fly or no coverage)", job.stats ? `${(100 * job.stats.forbidden_share).toFixed(1)} % of the cells` : "–"],
     ["previous version", job.previous_version || "–"],
   ];
-  for (const [k, v] of rows) {
-    const dt = document.createElement("dt"); dt.textContent = k;
-    const dd = document.createElement("dd"); dd.textContent = v;
-    dl.append(dt, dd);
-  }
-  const base = `/api/v1/riskmaps/${job.id}`;
-  $("downloads").innerHTML = "";
-  for (const f of ["raster.tif", "layers.tif", "preview.png", "stats"]) {
-    const a = document.createElement("a");
-    a.textContent = f; a.href = "#";
-    a.onclick = async (e) => {
+  dl.replaceChildren(...rows.flatMap(([k, v]) => [el("dt", k), el("dd", String(v))]));
+  const base = `/api/v1/riskmaps/${encodeURIComponent(job.id)}`;
+  const FILES = [["raster.tif", "risk raster (GeoTIFF)"], ["layers.tif", "input layers (GeoTIFF)"],
+                 ["preview.png", "picture (PNG)"], ["stats", "statistics (JSON)"]];
+  $("downloads").replaceChildren(...FILES.map(([f, words]) => {
+    const a = el("a", words, { href: "#" });
+    a.addEventListener("click", (e) => {
       e.preventDefault();
-      const r = await api(`${base}/${f}`, true);
-      const url = URL.createObjectURL(await r.blob());
-      const link = document.createElement("a");
-      link.href = url; link.download = `riskmap_${job.id}_${f}`; link.click();
-      setTimeout(() => URL.revokeObjectURL(url), 5000);
-    };
-    $("downloads").append(a);
-  }
+      download(`${base}/${f}`, `riskmap_${job.id}_${f}`).catch(failed);
+    });
+    return a;
+  }));
 }
 
 async function loadVersion(id) {
   $("map").dataset.ready = "";
   banner("");
   try {
-    const job = await api(`/api/v1/riskmaps/${id}`);
+    const job = await apiJson(`/api/v1/riskmaps/${encodeURIComponent(id)}`);
     if (job.state !== "succeeded") { banner(`map ${id} is ${job.state} (${job.percent}% ${job.phase})`); return; }
     state.job = job;
     state.rows = job.geometry.rows; state.cols = job.geometry.cols;
     const bands = {};
     await Promise.all(job.bands.map(async (b) => {
-      const r = await api(`/api/v1/riskmaps/${id}/bands/${b}`, true);
+      const r = await apiOk(`/api/v1/riskmaps/${encodeURIComponent(id)}/bands/${encodeURIComponent(b)}`);
       bands[b] = new Float32Array(await r.arrayBuffer());
     }));
     state.bands = bands;
@@ -232,35 +201,29 @@ async function loadVersion(id) {
     bandControls();
     info(job);
     draw();
-  } catch (err) { banner(String(err)); }
+  } catch (err) { failed(err); }
 }
 
 async function listVersions() {
-  const data = await api("/api/v1/riskmaps?limit=500");
+  const data = await apiJson("/api/v1/riskmaps?limit=500");
   const done = data.jobs.filter((j) => j.state === "succeeded");
   const sel = $("version");
-  sel.innerHTML = "";
-  for (const j of done) {
-    const o = document.createElement("option");
-    o.value = j.id;
-    o.textContent = `${j.label || j.id} (${j.id.slice(0, 8)})`;
-    sel.append(o);
-  }
-  if (!done.length) { sel.innerHTML = '<option value="">no map yet</option>'; banner("no risk map is stored yet"); }
+  sel.replaceChildren(...done.map((j) => el("option", `${j.label || j.id} (${j.id.slice(0, 8)})`, { value: j.id })));
+  if (!done.length) { sel.replaceChildren(el("option", "no map yet", { value: "" })); banner("no risk map is stored yet"); }
   return done.map((j) => j.id);
 }
 
 async function start() {
-  state.token = token();
-  if (!state.token) { askToken(); return; }
   try {
     const ids = await listVersions();
     const want = wantedVersion();
     const id = want && ids.includes(want) ? want : ids[0];
     if (id) { $("version").value = id; await loadVersion(id); }
-  } catch (err) { banner(String(err)); }
+  } catch (err) { failed(err); }
 }
 
-$("version").onchange = (e) => loadVersion(e.target.value);
+$("version").addEventListener("change", (e) => loadVersion(e.target.value));
 $("map").addEventListener("mousemove", hover);
-start();
+$("map").addEventListener("click", hover);   // a tap on a phone
+window.addEventListener("resize", () => { if (state.job && state.bands[state.band]) drawScale(range(state.band, state.bands[state.band])); });
+boot(start);

@@ -1,41 +1,16 @@
 // CloudNav robots view: each robot on its map with the scan, the people it sees, the cloud's path and the
 // controller's predicted trajectory. Click the map to send a goal; Stop cancels it. No external libraries.
-"use strict";
+// Every string from the robot, the navigator or the API is written as text, never parsed as HTML.
+import { $, api, boot, detail, el, showStreamState, stream } from "/static/common.js";
 
-const $ = (id) => document.getElementById(id);
 const canvas = $("robot-map");
 const ctx = canvas.getContext("2d");
-const st = { robot: null, nav: {}, events: [], map: null, mapImage: null, mapId: null, ws: null,
+const st = { robot: null, nav: {}, events: [], map: null, mapImage: null, mapId: null, stream: null,
              view: null, zoom: 1 };
 
-function token() {
-  const m = location.hash.match(/token=([^&]+)/);
-  if (m) { sessionStorage.setItem("cloudnav.token", decodeURIComponent(m[1])); history.replaceState(null, "", location.pathname + location.search); }
-  return sessionStorage.getItem("cloudnav.token");
-}
-function askToken() {
-  $("token-form").hidden = false;
-  $("token-form").onsubmit = (e) => {
-    e.preventDefault();
-    sessionStorage.setItem("cloudnav.token", $("token-input").value.trim());
-    $("token-form").hidden = true;
-    start();
-  };
-}
 function banner(text, kind) {
   const b = $("banner");
   b.textContent = text; b.hidden = !text; b.className = "banner" + (kind ? " " + kind : "");
-}
-async function api(path, opts = {}) {
-  const r = await fetch(path, { ...opts, headers: { ...(opts.headers || {}), Authorization: `Bearer ${token()}` } });
-  if (r.status === 401) { sessionStorage.removeItem("cloudnav.token"); askToken(); throw new Error("unauthorised"); }
-  return r;
-}
-function detail(body) {
-  if (!body) return "";
-  if (typeof body.detail === "string") return body.detail;
-  if (Array.isArray(body.detail)) return body.detail.map((d) => `${(d.loc || []).slice(1).join(".")}: ${d.msg}`).join("; ");
-  return JSON.stringify(body);
 }
 
 // ---------------------------------------------------------------- view transform (map frame metres <-> px)
@@ -117,6 +92,11 @@ function draw() {
     ctx.fillStyle = "#263238"; ctx.beginPath(); ctx.moveTo(r * 1.4, 0); ctx.lineTo(-r, r * 0.8); ctx.lineTo(-r, -r * 0.8); ctx.closePath(); ctx.fill();
     ctx.restore();
   }
+  if (!nav.scan) {
+    ctx.fillStyle = "#444"; ctx.font = "24px system-ui, sans-serif"; ctx.textAlign = "center";
+    ctx.fillText(st.robot ? `waiting for a laser scan from ${st.robot}…` : "no robot selected", canvas.width / 2, canvas.height / 2);
+    ctx.textAlign = "start";
+  }
   const d = canvas.dataset;
   d.pathPoints = String(path.length); d.scanPoints = String(scan.length); d.people = String(people.length);
   d.predictedPoints = String(pred.length);
@@ -125,21 +105,59 @@ function draw() {
   d.mapLoaded = st.mapImage ? "1" : "0";
   panel();
 }
+// plain words next to the navigator's and the robot's own names (those are shown too, as sent)
+const PATH_STATUS = { active: "being followed", reached: "goal reached", no_path: "no path to the goal",
+                      cancelled: "cancelled (stopped)" };
+const CONTROLLER = { pfmpepc: "PF-MPEPC: steers around people it predicts (Ch. 8)", vfh: "VFH+: steers around obstacles",
+                     follower: "path follower", docking: "docking", teleop: "remote control", idle: "idle" };
+const CONTROL_STATE = { following: "following the path", goal_reached: "goal reached", blocked: "blocked",
+                        recovering: "recovering", stopped: "stopped", idle: "idle" };
+const RECOVERY = { clear_outside: "clearing the map outside the robot", rotate: "turning on the spot to look around",
+                   clear_all: "clearing the whole map", rotate_again: "turning on the spot again" };
+const EVENT = { "nav.goal_accepted": "goal accepted", "nav.goal_rejected": "goal refused",
+                "nav.path_found": "path found", "nav.no_path": "no path to the goal",
+                "nav.path_recovered": "a valid path again", "nav.replanned": "planned again from scratch",
+                "nav.goal_reached": "goal reached", "nav.cancelled": "stopped", "nav.map_unknown": "map not known" };
+const words = (table, name) => (name in table && table[name] !== name ? `${table[name]} (${name})` : name);
+
+function pathText(p) {
+  if (!p) return "–";
+  const n = p.waypoints_xy_m.length;
+  const parts = [words(PATH_STATUS, p.status)];
+  parts.push(p.status === "no_path" ? `path still valid: ${n} states kept` : `${n} states`);
+  parts.push(`revision ${p.seq}`);
+  if (p.replanned) parts.push("planned again from scratch");
+  return parts.join(" · ");
+}
+
+function chiText(p) {
+  const chi = p ? p.invalid_ratio : null;
+  if (chi === null || chi === undefined) return "–";
+  const verdict = chi === 0 ? "all clear, path kept" : "part of it blocked: repaired or planned again";
+  return `${(100 * chi).toFixed(1)} % (χ = ${chi.toFixed(3)}) · ${verdict}`;
+}
+
+function controlText(c) {
+  if (!c) return "–";
+  const parts = [CONTROLLER[c.planner] ? `${CONTROLLER[c.planner]}` : c.planner];
+  if (c.recovery) parts.push(`recovering: ${words(RECOVERY, c.recovery)}`);
+  else parts.push(words(CONTROL_STATE, c.state));
+  return parts.join(" · ");
+}
+
 function panel() {
   const nav = st.nav;
   $("nav-map").textContent = st.mapId || "–";
-  $("nav-pose").textContent = nav.scan ? `${nav.scan.pose.x_m.toFixed(2)}, ${nav.scan.pose.y_m.toFixed(2)} m, ${(nav.scan.pose.theta_rad * 180 / Math.PI).toFixed(0)}°` : "–";
-  $("nav-path").textContent = nav.path ? `${nav.path.status} · ${nav.path.waypoints_xy_m.length} states · seq ${nav.path.seq}${nav.path.replanned ? " · replanned" : ""}` : "–";
-  $("nav-chi").textContent = nav.path && nav.path.invalid_ratio !== null && nav.path.invalid_ratio !== undefined ? nav.path.invalid_ratio.toFixed(3) : "–";
-  $("nav-control").textContent = nav.control ? `${nav.control.planner} · ${nav.control.state}${nav.control.recovery ? " · " + nav.control.recovery : ""}` : "–";
+  $("nav-pose").textContent = nav.scan ? `x ${nav.scan.pose.x_m.toFixed(2)} m, y ${nav.scan.pose.y_m.toFixed(2)} m, heading ${(nav.scan.pose.theta_rad * 180 / Math.PI).toFixed(0)}°` : "–";
+  $("nav-path").textContent = pathText(nav.path);
+  $("nav-chi").textContent = chiText(nav.path);
+  $("nav-control").textContent = controlText(nav.control);
   $("nav-people").textContent = nav.scan ? String(nav.scan.people.length) : "–";
   const ul = $("nav-events");
+  if (!st.events.length) { ul.replaceChildren(el("li", "none yet", { className: "none" })); return; }
   ul.replaceChildren(...st.events.slice(0, 30).map((e) => {
-    const li = document.createElement("li");
-    li.className = "sev-" + e.severity;
-    li.textContent = `${new Date(e.t_unix_s * 1000).toLocaleTimeString()} ${e.name}: ${e.message}`;
-    li.dataset.name = e.name;
-    return li;
+    const text = `${new Date(e.t_unix_s * 1000).toLocaleTimeString()} ${words(EVENT, e.name)}: ${e.message}`;
+    return el("li", text, { className: "sev-" + e.severity, dataset: { name: e.name } });
   }));
 }
 
@@ -154,7 +172,7 @@ async function loadMap(mapId) {
     const img = await api(`/api/v1/maps/${encodeURIComponent(mapId).replace(/%2F/g, "/")}/image.png`);
     st.mapImage = await createImageBitmap(await img.blob());
     st.view = null; draw();
-  } catch (e) { banner(`map '${mapId}': ${e}`, "warn"); }
+  } catch (e) { if (e.name !== "AuthError") banner(`map '${mapId}': ${e.message || e}`, "warn"); }
 }
 function apply(topic, data) {
   st.nav[topic] = data;
@@ -163,29 +181,21 @@ function apply(topic, data) {
     if (!st.map && !st.view) fitView();
   }
 }
+function onMessage(msg) {
+  if (msg.type === "snapshot") {
+    st.nav = {}; st.events = msg.events || [];
+    for (const t of ["scan", "control", "path", "goal"]) apply(t, msg[t]);
+  } else if (msg.type === "delta") {
+    apply(msg.topic, msg.data);
+  } else if (msg.type === "event") {
+    st.events.unshift(msg.event);
+  } else { return; }
+  scheduleDraw();
+}
 function connect() {
-  if (st.ws) { st.ws.onclose = null; st.ws.close(); }
-  const proto = location.protocol === "https:" ? "wss" : "ws";
-  const ws = new WebSocket(`${proto}://${location.host}/api/v1/robots/${encodeURIComponent(st.robot)}/nav?token=${encodeURIComponent(token())}`);
-  st.ws = ws;
-  ws.onopen = () => { $("stream-state").textContent = "live"; $("stream-state").className = "pill pill-on"; };
-  ws.onclose = (ev) => {
-    $("stream-state").textContent = "offline"; $("stream-state").className = "pill pill-off";
-    if (ev.code === 4401 || ev.code === 4403) { sessionStorage.removeItem("cloudnav.token"); askToken(); return; }
-    setTimeout(() => { if (st.ws === ws) connect(); }, 1000);
-  };
-  ws.onmessage = (m) => {
-    const msg = JSON.parse(m.data);
-    if (msg.type === "snapshot") {
-      st.nav = {}; st.events = msg.events || [];
-      for (const t of ["scan", "control", "path", "goal"]) apply(t, msg[t]);
-    } else if (msg.type === "delta") {
-      apply(msg.topic, msg.data);
-    } else if (msg.type === "event") {
-      st.events.unshift(msg.event);
-    } else { return; }
-    scheduleDraw();
-  };
+  if (st.stream) st.stream.close();
+  st.stream = stream(`/api/v1/robots/${encodeURIComponent(st.robot)}/nav`,
+                     { onMessage, onState: (live) => showStreamState($("stream-state"), live) });
 }
 let drawPending = false;
 function scheduleDraw() {
@@ -206,12 +216,13 @@ async function sendStop() {
   canvas.dataset.lastStopStatus = String(r.status);
 }
 
+const failed = (what) => (e) => { if (e.name !== "AuthError") banner(`${what} not sent: ${e.message || e}`, "warn"); };
 canvas.addEventListener("click", (e) => {
   if (!st.robot || !st.view) return;
   const rect = canvas.getBoundingClientRect();
   const px = (e.clientX - rect.left) * canvas.width / rect.width, py = (e.clientY - rect.top) * canvas.height / rect.height;
   const [x, y] = toWorld(px, py);
-  sendGoal(x, y);
+  sendGoal(x, y).catch(failed("goal"));
 });
 canvas.addEventListener("wheel", (e) => {
   e.preventDefault();
@@ -222,7 +233,7 @@ canvas.addEventListener("wheel", (e) => {
   st.view.cx = x; st.view.cy = y;
   scheduleDraw();
 }, { passive: false });
-$("stop").addEventListener("click", () => { if (st.robot) sendStop(); });
+$("stop").addEventListener("click", () => { if (st.robot) sendStop().catch(failed("stop")); });
 $("robot-select").addEventListener("change", (e) => selectRobot(e.target.value));
 
 function selectRobot(id) {
@@ -230,17 +241,26 @@ function selectRobot(id) {
   const u = new URL(location.href); u.searchParams.set("robot", id); history.replaceState(null, "", u.pathname + u.search);
   connect(); draw();
 }
+let startTimer = null;
 async function start() {
-  if (!token()) { askToken(); return; }
-  const r = await api("/api/v1/robots");
-  const robots = (await r.json()).map((v) => v.id);
+  clearTimeout(startTimer);
+  let robots;
+  try {
+    const r = await api("/api/v1/robots");
+    if (!r.ok) throw new Error(`/api/v1/robots: HTTP ${r.status}`);
+    robots = (await r.json()).map((v) => v.id);
+  } catch (e) {
+    if (e.name !== "AuthError") { banner(`robots: ${e.message || e}`, "warn"); startTimer = setTimeout(start, 2000); }
+    return;
+  }
   const sel = $("robot-select");
-  sel.replaceChildren(...robots.map((id) => { const o = document.createElement("option"); o.value = id; o.textContent = id; return o; }));
+  sel.replaceChildren(...robots.map((id) => el("option", id, { value: id })));
   const want = new URLSearchParams(location.search).get("robot");
   const id = robots.includes(want) ? want : (want || robots[0]);
-  if (!id) { banner("no robot is registered yet", "warn"); setTimeout(start, 2000); return; }
-  if (!robots.includes(id)) { const o = document.createElement("option"); o.value = id; o.textContent = id; sel.appendChild(o); }
+  if (!id) { banner("no robot is registered yet", "warn"); startTimer = setTimeout(start, 2000); return; }
+  banner("");
+  if (!robots.includes(id)) sel.appendChild(el("option", id, { value: id }));
   sel.value = id;
   selectRobot(id);
 }
-start();
+boot(start);
