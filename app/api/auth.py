@@ -13,7 +13,7 @@ import time
 import uuid
 from dataclasses import dataclass
 
-from app.store import Store, TokenRow
+from app.store import Store, TokenRecord
 
 
 class Role(enum.StrEnum):
@@ -50,10 +50,10 @@ class Principal:
     role: Role
 
 
-def issue_token(store: Store, name: str, role: Role, token: str | None = None) -> tuple[str, TokenRow]:
+def issue_token(store: Store, name: str, role: Role, token: str | None = None) -> tuple[str, TokenRecord]:
     """Create and store a token (``token`` given: register that exact secret); returns it and its row."""
     secret = token or new_token()
-    row = TokenRow(uuid.uuid4().hex[:16], name, role.value, hash_token(secret), time.time(), False)
+    row = TokenRecord(uuid.uuid4().hex[:16], name, role.value, hash_token(secret), time.time(), False)
     store.add_token(row)
     return secret, row
 

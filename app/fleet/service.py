@@ -17,7 +17,7 @@ from typing import Any
 from app.fleet.bus import CloudBus
 from app.fleet.state import FleetChange, FleetState
 from app.settings import Settings
-from app.store import AgentRow, EventRow, Store
+from app.store import AgentRecord, EventRecord, Store
 from protocol import CommandAck, Event, LinkState, LinkThresholds, Pong, Severity
 
 log = logging.getLogger(__name__)
@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 EventListener = Callable[[dict[str, Any]], None]
 
 
-def _event_public(e: Event | EventRow) -> dict[str, Any]:
+def _event_public(e: Event | EventRecord) -> dict[str, Any]:
     return {
         "event_id": e.event_id,
         "source_kind": e.source_kind,
@@ -56,7 +56,7 @@ class FleetService:
         self._threads: list[threading.Thread] = []
         self._events_lock = threading.Lock()
         self._recent_events: collections.deque[dict[str, Any]] = collections.deque(maxlen=500)
-        self._pending_events: list[EventRow] = []
+        self._pending_events: list[EventRecord] = []
         self._event_listeners: list[EventListener] = []
         self.telemetry_count = 0
 
@@ -133,7 +133,7 @@ class FleetService:
 
     def _record_event(self, event: Event) -> None:
         public = _event_public(event)
-        row = EventRow(
+        row = EventRecord(
             event.event_id,
             event.source_kind,
             event.source_id,
@@ -203,7 +203,7 @@ class FleetService:
     def _flush(self) -> None:
         dirty = self.state.take_dirty()
         rows = [
-            AgentRow(
+            AgentRecord(
                 v.kind,
                 v.agent_id,
                 v.first_seen_unix_s,

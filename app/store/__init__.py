@@ -1,5 +1,9 @@
-"""Durable state: the fleet registry, tokens and events (SQLAlchemy 2: SQLite or PostgreSQL)."""
+"""Durable state: the fleet registry, tokens and events (SQLAlchemy 2: SQLite or PostgreSQL).
 
-from app.store.store import AgentRow, EventRow, Store, TokenRow
+Naming, everywhere in this package: an ORM class (a table) is ``XRow``; the plain frozen dataclass that
+leaves the session and that callers hold is ``XRecord`` (``AgentRow`` / ``AgentRecord``).
+"""
 
-__all__ = ["AgentRow", "EventRow", "Store", "TokenRow"]
+from app.store.store import AgentRecord, EventRecord, Store, TokenRecord
+
+__all__ = ["AgentRecord", "EventRecord", "Store", "TokenRecord"]

@@ -25,7 +25,7 @@ __all__ = ["JOB_STATES", "PlanRecord", "PlanRow", "PlanStore", "RepairRecord", "
 JOB_STATES = ("queued", "running", "succeeded", "failed")
 
 
-class PlanRecord(Base):
+class PlanRow(Base):
     """A plan job."""
 
     __tablename__ = "plans"
@@ -45,7 +45,7 @@ class PlanRecord(Base):
     summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
 
 
-class RepairRecord(Base):
+class RepairRow(Base):
     """A repair of a plan on a new map version."""
 
     __tablename__ = "plan_repairs"
@@ -62,7 +62,7 @@ class RepairRecord(Base):
 
 
 @dataclass(frozen=True)
-class PlanRow:
+class PlanRecord:
     plan_id: str
     created_unix_s: float
     updated_unix_s: float
@@ -80,7 +80,7 @@ class PlanRow:
 
 
 @dataclass(frozen=True)
-class RepairRow:
+class RepairRecord:
     repair_id: str
     plan_id: str
     created_unix_s: float
@@ -93,13 +93,13 @@ class RepairRow:
     error: dict[str, Any] | None
 
 
-def _plan_row(r: PlanRecord) -> PlanRow:
-    return PlanRow(r.plan_id, r.created_unix_s, r.updated_unix_s, r.status, r.progress, r.name, r.owner,
+def _plan_record(r: PlanRow) -> PlanRecord:
+    return PlanRecord(r.plan_id, r.created_unix_s, r.updated_unix_s, r.status, r.progress, r.name, r.owner,
                    r.map_version, r.planner, r.request, r.result_key, r.error, r.state_revision, r.summary)
 
 
-def _repair_row(r: RepairRecord) -> RepairRow:
-    return RepairRow(r.repair_id, r.plan_id, r.created_unix_s, r.updated_unix_s, r.status, r.progress,
+def _repair_record(r: RepairRow) -> RepairRecord:
+    return RepairRecord(r.repair_id, r.plan_id, r.created_unix_s, r.updated_unix_s, r.status, r.progress,
                      r.request, r.base_revision, r.result_key, r.error)
 
 
@@ -109,7 +109,7 @@ class PlanStore:
     def __init__(self, store: Store) -> None:
         self.store = store
         md = Base.metadata
-        tables = [md.tables[PlanRecord.__tablename__], md.tables[RepairRecord.__tablename__]]
+        tables = [md.tables[PlanRow.__tablename__], md.tables[RepairRow.__tablename__]]
         Base.metadata.create_all(store.engine, tables=tables)
         self._sessions = sessionmaker(store.engine, expire_on_commit=False)
 
@@ -121,26 +121,26 @@ class PlanStore:
     # ------------------------------------------------------------------ plans
     def create_plan(
         self, plan_id: str, request: dict[str, Any], *, name: str = "", owner: str = ""
-    ) -> PlanRow:
+    ) -> PlanRecord:
         now = time.time()
-        rec = PlanRecord(plan_id=plan_id, created_unix_s=now, updated_unix_s=now, status="queued",
+        rec = PlanRow(plan_id=plan_id, created_unix_s=now, updated_unix_s=now, status="queued",
                          progress=0.0, name=name, owner=owner, map_version=str(request["map_version"]),
                          planner=str(request.get("planner", "riskastar")), request=request)
         with self._tx() as s:
             s.add(rec)
-        return _plan_row(rec)
+        return _plan_record(rec)
 
-    def get_plan(self, plan_id: str) -> PlanRow | None:
+    def get_plan(self, plan_id: str) -> PlanRecord | None:
         with self._tx() as s:
-            rec = s.get(PlanRecord, plan_id)
-            return _plan_row(rec) if rec is not None else None
+            rec = s.get(PlanRow, plan_id)
+            return _plan_record(rec) if rec is not None else None
 
-    def list_plans(self, limit: int = 50) -> list[PlanRow]:
+    def list_plans(self, limit: int = 50) -> list[PlanRecord]:
         with self._tx() as s:
-            q = select(PlanRecord).order_by(PlanRecord.created_unix_s.desc()).limit(limit)
-            return [_plan_row(r) for r in s.scalars(q)]
+            q = select(PlanRow).order_by(PlanRow.created_unix_s.desc()).limit(limit)
+            return [_plan_record(r) for r in s.scalars(q)]
 
-    def update_plan(self, plan_id: str, **fields: Any) -> PlanRow | None:
+    def update_plan(self, plan_id: str, **fields: Any) -> PlanRecord | None:
         """Set ``status``, ``progress``, ``result_key``, ``error``, ``state_revision`` or ``summary``."""
         allowed = {"status", "progress", "result_key", "error", "state_revision", "summary"}
         bad = set(fields) - allowed
@@ -149,18 +149,18 @@ class PlanStore:
         if "status" in fields and fields["status"] not in JOB_STATES:
             raise ValueError(f"unknown job state {fields['status']!r}")
         with self._tx() as s:
-            rec = s.get(PlanRecord, plan_id)
+            rec = s.get(PlanRow, plan_id)
             if rec is None:
                 return None
             for k, v in fields.items():
                 setattr(rec, k, v)
             rec.updated_unix_s = time.time()
-            return _plan_row(rec)
+            return _plan_record(rec)
 
     def advance_state(self, plan_id: str, expected: str | None, new: str) -> bool:
         """Compare-and-set the plan's current repair-state revision (False if another repair moved it)."""
         with self._tx() as s:
-            rec = s.get(PlanRecord, plan_id, with_for_update=True)
+            rec = s.get(PlanRow, plan_id, with_for_update=True)
             if rec is None or rec.state_revision != expected:
                 return False
             rec.state_revision = new
@@ -170,35 +170,35 @@ class PlanStore:
     # ------------------------------------------------------------------ repairs
     def create_repair(
         self, repair_id: str, plan_id: str, request: dict[str, Any], base_revision: str
-    ) -> RepairRow:
+    ) -> RepairRecord:
         now = time.time()
-        rec = RepairRecord(repair_id=repair_id, plan_id=plan_id, created_unix_s=now, updated_unix_s=now,
+        rec = RepairRow(repair_id=repair_id, plan_id=plan_id, created_unix_s=now, updated_unix_s=now,
                            status="queued", progress=0.0, request=request, base_revision=base_revision)
         with self._tx() as s:
             s.add(rec)
-        return _repair_row(rec)
+        return _repair_record(rec)
 
-    def get_repair(self, repair_id: str) -> RepairRow | None:
+    def get_repair(self, repair_id: str) -> RepairRecord | None:
         with self._tx() as s:
-            rec = s.get(RepairRecord, repair_id)
-            return _repair_row(rec) if rec is not None else None
+            rec = s.get(RepairRow, repair_id)
+            return _repair_record(rec) if rec is not None else None
 
-    def list_repairs(self, plan_id: str) -> list[RepairRow]:
+    def list_repairs(self, plan_id: str) -> list[RepairRecord]:
         with self._tx() as s:
-            q = select(RepairRecord).where(RepairRecord.plan_id == plan_id)
-            q = q.order_by(RepairRecord.created_unix_s)
-            return [_repair_row(r) for r in s.scalars(q)]
+            q = select(RepairRow).where(RepairRow.plan_id == plan_id)
+            q = q.order_by(RepairRow.created_unix_s)
+            return [_repair_record(r) for r in s.scalars(q)]
 
-    def update_repair(self, repair_id: str, **fields: Any) -> RepairRow | None:
+    def update_repair(self, repair_id: str, **fields: Any) -> RepairRecord | None:
         allowed = {"status", "progress", "result_key", "error"}
         bad = set(fields) - allowed
         if bad:
             raise ValueError(f"cannot update {sorted(bad)}")
         with self._tx() as s:
-            rec = s.get(RepairRecord, repair_id)
+            rec = s.get(RepairRow, repair_id)
             if rec is None:
                 return None
             for k, v in fields.items():
                 setattr(rec, k, v)
             rec.updated_unix_s = time.time()
-            return _repair_row(rec)
+            return _repair_record(rec)

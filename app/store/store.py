@@ -16,7 +16,7 @@ class Base(DeclarativeBase):
     pass
 
 
-class AgentRecord(Base):
+class AgentRow(Base):
     """A vehicle or robot, registered on first contact; keeps its last state across restarts."""
 
     __tablename__ = "agents"
@@ -30,7 +30,7 @@ class AgentRecord(Base):
     link_rtt_ms: Mapped[float | None] = mapped_column(Float, nullable=True)
 
 
-class TokenRecord(Base):
+class TokenRow(Base):
     """A bearer token: only its SHA-256 is stored."""
 
     __tablename__ = "tokens"
@@ -42,7 +42,7 @@ class TokenRecord(Base):
     revoked: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
-class EventRecord(Base):
+class EventRow(Base):
     """An event from an agent or from the cloud (link changes, contingencies, command outcomes)."""
 
     __tablename__ = "events"
@@ -59,8 +59,8 @@ class EventRecord(Base):
 
 
 @dataclass(frozen=True)
-class AgentRow:
-    """A registry row, detached from the session."""
+class AgentRecord:
+    """A registry record (plain, detached from the session)."""
 
     kind: str
     agent_id: str
@@ -72,7 +72,7 @@ class AgentRow:
 
 
 @dataclass(frozen=True)
-class TokenRow:
+class TokenRecord:
     token_id: str
     name: str
     role: str
@@ -82,7 +82,7 @@ class TokenRow:
 
 
 @dataclass(frozen=True)
-class EventRow:
+class EventRecord:
     event_id: str
     source_kind: str
     source_id: str
@@ -93,18 +93,18 @@ class EventRow:
     data: dict[str, Any]
 
 
-def _agent_row(r: AgentRecord) -> AgentRow:
-    return AgentRow(
+def _agent_record(r: AgentRow) -> AgentRecord:
+    return AgentRecord(
         r.kind, r.agent_id, r.first_seen_unix_s, r.last_seen_unix_s, r.last_state, r.link_state, r.link_rtt_ms
     )
 
 
-def _token_row(r: TokenRecord) -> TokenRow:
-    return TokenRow(r.token_id, r.name, r.role, r.token_sha256, r.created_unix_s, r.revoked)
+def _token_record(r: TokenRow) -> TokenRecord:
+    return TokenRecord(r.token_id, r.name, r.role, r.token_sha256, r.created_unix_s, r.revoked)
 
 
-def _event_row(r: EventRecord) -> EventRow:
-    return EventRow(
+def _event_record(r: EventRow) -> EventRecord:
+    return EventRecord(
         r.event_id, r.source_kind, r.source_id, r.t_unix_s, r.name, r.severity, r.message, r.data or {}
     )
 
@@ -140,7 +140,7 @@ class Store:
             conn.execute(text("SELECT 1"))
 
     # ----------------------------------------------------------------- agents
-    def upsert_agents(self, rows: Iterable[AgentRow]) -> None:
+    def upsert_agents(self, rows: Iterable[AgentRecord]) -> None:
         """Insert new agents and update known ones, in one transaction."""
         rows = list(rows)
         if not rows:
@@ -148,10 +148,10 @@ class Store:
         with self._tx() as s:
             for row in rows:
                 key = f"{row.kind}/{row.agent_id}"
-                rec = s.get(AgentRecord, key)
+                rec = s.get(AgentRow, key)
                 if rec is None:
                     s.add(
-                        AgentRecord(
+                        AgentRow(
                             key=key,
                             kind=row.kind,
                             agent_id=row.agent_id,
@@ -169,18 +169,18 @@ class Store:
                     rec.link_state = row.link_state
                     rec.link_rtt_ms = row.link_rtt_ms
 
-    def list_agents(self, kind: str | None = None) -> list[AgentRow]:
+    def list_agents(self, kind: str | None = None) -> list[AgentRecord]:
         with self._tx() as s:
-            q = select(AgentRecord).order_by(AgentRecord.key)
+            q = select(AgentRow).order_by(AgentRow.key)
             if kind is not None:
-                q = q.where(AgentRecord.kind == kind)
-            return [_agent_row(r) for r in s.scalars(q)]
+                q = q.where(AgentRow.kind == kind)
+            return [_agent_record(r) for r in s.scalars(q)]
 
     # ----------------------------------------------------------------- tokens
-    def add_token(self, row: TokenRow) -> None:
+    def add_token(self, row: TokenRecord) -> None:
         with self._tx() as s:
             s.add(
-                TokenRecord(
+                TokenRow(
                     token_id=row.token_id,
                     name=row.name,
                     role=row.role,
@@ -190,36 +190,36 @@ class Store:
                 )
             )
 
-    def find_token(self, token_sha256: str) -> TokenRow | None:
+    def find_token(self, token_sha256: str) -> TokenRecord | None:
         with self._tx() as s:
-            rec = s.scalars(select(TokenRecord).where(TokenRecord.token_sha256 == token_sha256)).first()
-            return _token_row(rec) if rec is not None else None
+            rec = s.scalars(select(TokenRow).where(TokenRow.token_sha256 == token_sha256)).first()
+            return _token_record(rec) if rec is not None else None
 
-    def list_tokens(self) -> list[TokenRow]:
+    def list_tokens(self) -> list[TokenRecord]:
         with self._tx() as s:
             return [
-                _token_row(r) for r in s.scalars(select(TokenRecord).order_by(TokenRecord.created_unix_s))
+                _token_record(r) for r in s.scalars(select(TokenRow).order_by(TokenRow.created_unix_s))
             ]
 
     def revoke_token(self, token_id: str) -> bool:
         with self._tx() as s:
-            rec = s.get(TokenRecord, token_id)
+            rec = s.get(TokenRow, token_id)
             if rec is None:
                 return False
             rec.revoked = True
             return True
 
     # ----------------------------------------------------------------- events
-    def add_events(self, rows: Iterable[EventRow]) -> None:
+    def add_events(self, rows: Iterable[EventRecord]) -> None:
         rows = list(rows)
         if not rows:
             return
         with self._tx() as s:
             for r in rows:
-                if s.get(EventRecord, r.event_id) is not None:
+                if s.get(EventRow, r.event_id) is not None:
                     continue  # the same event delivered twice (an agent's outbox after a reconnect)
                 s.add(
-                    EventRecord(
+                    EventRow(
                         event_id=r.event_id,
                         source_kind=r.source_kind,
                         source_id=r.source_id,
@@ -231,12 +231,12 @@ class Store:
                     )
                 )
 
-    def recent_events(self, limit: int = 100, source_id: str | None = None) -> list[EventRow]:
+    def recent_events(self, limit: int = 100, source_id: str | None = None) -> list[EventRecord]:
         with self._tx() as s:
-            q = select(EventRecord).order_by(EventRecord.t_unix_s.desc()).limit(limit)
+            q = select(EventRow).order_by(EventRow.t_unix_s.desc()).limit(limit)
             if source_id is not None:
-                q = q.where(EventRecord.source_id == source_id)
-            return [_event_row(r) for r in s.scalars(q)]
+                q = q.where(EventRow.source_id == source_id)
+            return [_event_record(r) for r in s.scalars(q)]
 
 
 def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:

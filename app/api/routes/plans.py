@@ -26,7 +26,7 @@ from app.navigator.uav.maps import open_map_repository
 from app.navigator.uav.requests import PlanCreate, RepairCreate
 from app.navigator.uav.service import load_map, prepare_repair, resolve_plan
 from app.settings import Settings
-from app.store.plans import PlanRow, PlanStore, RepairRow
+from app.store.plans import PlanRecord, PlanStore, RepairRecord
 
 router = APIRouter(prefix="/api/v1", tags=["plans"])
 
@@ -56,7 +56,7 @@ def _links(plan_id: str) -> dict[str, str]:
             "view": f"/plans/#plan={plan_id}"}
 
 
-def _plan_resource(row: PlanRow, settings: Settings, plans: PlanStore) -> dict[str, Any]:
+def _plan_resource(row: PlanRecord, settings: Settings, plans: PlanStore) -> dict[str, Any]:
     out: dict[str, Any] = {
         "id": row.plan_id, "status": row.status, "progress": row.progress, "name": row.name,
         "map_version": row.map_version, "planner": row.planner, "created_unix_s": row.created_unix_s,
@@ -72,7 +72,7 @@ def _plan_resource(row: PlanRow, settings: Settings, plans: PlanStore) -> dict[s
     return out
 
 
-def _repair_resource(row: RepairRow, settings: Settings, *, with_result: bool = True) -> dict[str, Any]:
+def _repair_resource(row: RepairRecord, settings: Settings, *, with_result: bool = True) -> dict[str, Any]:
     out: dict[str, Any] = {
         "id": row.repair_id, "plan_id": row.plan_id, "status": row.status, "progress": row.progress,
         "request": row.request, "base_revision": row.base_revision, "error": row.error,
@@ -89,7 +89,7 @@ def _repair_resource(row: RepairRow, settings: Settings, *, with_result: bool = 
     return out
 
 
-def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRow:
+def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRecord:
     row = plans.get_plan(plan_id) if len(plan_id) <= 32 else None
     if row is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no plan with id '{plan_id}'")
