@@ -1,60 +1,244 @@
-"""Cloud settings, read from ``CLOUDNAV_*`` environment variables (or passed explicitly in tests).
+"""The cloud's one settings object, read from ``CLOUDNAV_*`` environment variables (or passed in tests).
 
-No import-time singleton: :func:`app.api.main.create_app` takes a :class:`Settings`.
+No import-time singleton and no other module reads the environment: the entry points build one
+:class:`Settings` — :func:`app.api.main.create_app` (the ``cloudnav api`` command), the worker start
+(:func:`workers.celery_app.worker_app`), the ``cloudnav`` sub-commands — and pass it (or one of its
+groups) down.
+
+Every setting has exactly one environment variable; the names are the flat ones deployments already set
+(``docker-compose.yml``, ``cloudnav up``, the integration tests), so grouping changed no name:
+
+=====================================  ==========================================  ==========================
+environment variable                   setting                                     default
+=====================================  ==========================================  ==========================
+``CLOUDNAV_DATA_DIR``                  ``data_dir``                                ``.cloudnav``
+``CLOUDNAV_DATASETS_DIR``              ``datasets_dir``                            the carried ``data/``
+``CLOUDNAV_BOOTSTRAP_TOKEN``           ``bootstrap_token``                         none
+``CLOUDNAV_DATABASE_URL``              ``store.database_url``                      SQLite under ``data_dir``
+``CLOUDNAV_REDIS_URL``                 ``redis.url``                               ``redis://127.0.0.1:6379/0``
+``CLOUDNAV_CELERY_QUEUE``              ``celery.queue``                            ``cloudnav``
+``CLOUDNAV_VISIBILITY_TIMEOUT_S``      ``celery.visibility_timeout_s``             3600
+``CLOUDNAV_ZENOH_LISTEN``              ``zenoh.listen``                            ``tcp/127.0.0.1:7447``
+``CLOUDNAV_ZENOH_CONNECT``             ``zenoh.connect`` (JSON list)               ``[]``
+``CLOUDNAV_ZENOH_ENABLED``             ``zenoh.enabled``                           true
+``CLOUDNAV_API_HOST``                  ``api.host``                                ``127.0.0.1``
+``CLOUDNAV_API_PORT``                  ``api.port``                                8000
+``CLOUDNAV_DEGRADED_RTT_MS``           ``fleet.degraded_rtt_ms``                   400
+``CLOUDNAV_LOSS_TIMEOUT_S``            ``fleet.loss_timeout_s``                    1.5
+``CLOUDNAV_PING_PERIOD_S``             ``fleet.ping_period_s``                     0.2
+``CLOUDNAV_WS_MIN_INTERVAL_S``         ``ws_min_interval_s``                       0.05
+``CLOUDNAV_PERSIST_INTERVAL_S``        ``fleet.persist_interval_s``                2.0
+``CLOUDNAV_HEALTH_TIMEOUT_S``          ``fleet.health_timeout_s``                  2.0
+``CLOUDNAV_COMMAND_TIMEOUT_S``         ``fleet.command_timeout_s``                 5.0
+``CLOUDNAV_RISKMAP_MAX_CELLS``         ``riskmap.max_cells``                       4 000 000
+``CLOUDNAV_RISKMAP_MAX_AREA_KM2``      ``riskmap.max_area_km2``                    400
+``CLOUDNAV_RISKMAP_MAX_SAMPLES``       ``riskmap.max_samples``                     1 000 000
+``CLOUDNAV_RISKJOB_STALE_S``           ``riskmap.stale_after_s``                   60
+``CLOUDNAV_MAPS_DIR``                  ``robots.maps_dir``                         the carried ``data/maps``
+``CLOUDNAV_NAVIGATOR_RATE_HZ``         ``robots.navigator_rate_hz``                5
+``CLOUDNAV_NAVIGATOR_SCAN_TIMEOUT_S``  ``robots.navigator_scan_timeout_s``         2.0
+``CLOUDNAV_NAVIGATOR_SEED``            ``robots.navigator_seed``                   none
+``CLOUDNAV_NAV_WS_MIN_INTERVAL_S``     ``robots.nav_ws_min_interval_s``            0.1
+=====================================  ==========================================  ==========================
+
+(:data:`ENV_NAMES` is this table as data; a test keeps the two equal.) The on-board agents have their own
+``CLOUDNAV_AGENT_*`` settings (:mod:`agents.common.settings`): they are not the cloud.
+
+Each group is a settings class of its own with the prefix of its names, so ``Settings()`` reads every group
+from the environment, and a test passes only what it needs: ``Settings(data_dir=tmp,
+redis=RedisSettings(url="redis://127.0.0.1:1/0"))``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from app.resources import default_datasets_dir
 
+if TYPE_CHECKING:
+    from app.navigator.maps.schema import JobLimits
+
+__all__ = [
+    "ENV_NAMES",
+    "ApiSettings",
+    "CelerySettings",
+    "FleetSettings",
+    "RedisSettings",
+    "RiskMapSettings",
+    "RobotNavSettings",
+    "Settings",
+    "StoreSettings",
+    "ZenohSettings",
+]
+
+
+def _config(prefix: str) -> SettingsConfigDict:
+    return SettingsConfigDict(
+        env_prefix=prefix, extra="ignore", validate_by_name=True, validate_by_alias=True
+    )
+
+
+class StoreSettings(BaseSettings):
+    """The durable store."""
+
+    model_config = _config("CLOUDNAV_")
+
+    database_url: str | None = Field(
+        default=None, description="SQLAlchemy URL; default: SQLite under data_dir"
+    )
+
+
+class RedisSettings(BaseSettings):
+    """Redis: the Celery broker and result backend, and the job-progress pub/sub."""
+
+    model_config = _config("CLOUDNAV_REDIS_")
+
+    url: str = "redis://127.0.0.1:6379/0"
+
+
+class CelerySettings(BaseSettings):
+    """The job queue."""
+
+    model_config = _config("CLOUDNAV_CELERY_")
+
+    queue: str = Field(default="cloudnav", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="job queue")
+    visibility_timeout_s: float = Field(
+        default=3600.0,
+        gt=0,
+        validation_alias="CLOUDNAV_VISIBILITY_TIMEOUT_S",
+        description="an unacked message of a killed worker is handed out again after this long",
+    )
+
+
+class ZenohSettings(BaseSettings):
+    """The cloud's Zenoh router (the API hosts it; the robot navigator connects to it as a client)."""
+
+    model_config = _config("CLOUDNAV_ZENOH_")
+
+    listen: str = Field(default="tcp/127.0.0.1:7447", description="the router endpoint agents connect to")
+    connect: list[str] = Field(default_factory=list, description="other routers to mesh with")
+    enabled: bool = True
+
+
+class ApiSettings(BaseSettings):
+    """Where the API listens."""
+
+    model_config = _config("CLOUDNAV_API_")
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=1, le=65535)
+
+
+class FleetSettings(BaseSettings):
+    """The connection diagnostic, cloud side (thesis §2.2.2), the fleet stream and its persistence."""
+
+    model_config = _config("CLOUDNAV_")
+
+    degraded_rtt_ms: float = Field(default=400.0, gt=0)
+    loss_timeout_s: float = Field(default=1.5, gt=0)
+    ping_period_s: float = Field(default=0.2, gt=0)
+    persist_interval_s: float = Field(default=2.0, gt=0)
+    health_timeout_s: float = Field(default=2.0, gt=0)
+    command_timeout_s: float = Field(default=5.0, gt=0, le=60)
+
+
+class RiskMapSettings(BaseSettings):
+    """Limits of a risk-map request (422 above them) and the job re-enqueue rule."""
+
+    model_config = _config("CLOUDNAV_RISKMAP_")
+
+    max_cells: int = Field(default=4_000_000, gt=0)
+    max_area_km2: float = Field(default=400.0, gt=0)
+    max_samples: int = Field(default=1_000_000, gt=0)
+    stale_after_s: float = Field(
+        default=60.0,
+        gt=0,
+        validation_alias="CLOUDNAV_RISKJOB_STALE_S",
+        description="a running job whose heartbeat is older than this is re-enqueued",
+    )
+
+    def limits(self) -> JobLimits:
+        """The request limits as :class:`app.navigator.maps.schema.JobLimits`."""
+        from app.navigator.maps.schema import JobLimits
+
+        return JobLimits(
+            max_cells=self.max_cells, max_area_m2=self.max_area_km2 * 1e6, max_samples=self.max_samples
+        )
+
+
+class RobotNavSettings(BaseSettings):
+    """The robot navigator (``cloudnav navigator``) and its stream (the router is ``zenoh.listen``)."""
+
+    model_config = _config("CLOUDNAV_")
+
+    maps_dir: Path | None = Field(
+        default=None, description="folder of map_server maps; default: the carried data sets' maps/"
+    )
+    navigator_rate_hz: float = Field(default=5.0, ge=2.0, le=100.0, description="planner loop rate")
+    navigator_scan_timeout_s: float = Field(default=2.0, gt=0)
+    navigator_seed: int | None = Field(default=None, description="seed of the planners' randomness")
+    nav_ws_min_interval_s: float = Field(default=0.1, ge=0, description="nav stream throttle per topic")
+
+    def resolved_maps_dir(self) -> Path:
+        """``maps_dir``, else ``maps/`` of the carried data sets."""
+        if self.maps_dir is not None:
+            return self.maps_dir
+        return default_datasets_dir() / "maps"
+
 
 class Settings(BaseSettings):
-    """Everything the cloud processes (API, workers) need to find each other."""
+    """Everything the cloud processes (API, workers, navigator) need, in groups."""
 
-    model_config = SettingsConfigDict(env_prefix="CLOUDNAV_", extra="ignore")
+    model_config = _config("CLOUDNAV_")
 
     data_dir: Path = Field(default=Path(".cloudnav"), description="where the SQLite store and results live")
     datasets_dir: Path | None = Field(
         default=None, description="folder of the third-party data sets; default: the carried copy (data/)"
     )
-    database_url: str | None = Field(
-        default=None, description="SQLAlchemy URL; default: SQLite under data_dir"
-    )
-    redis_url: str = "redis://127.0.0.1:6379/0"
-    celery_queue: str = Field(default="cloudnav", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="job queue")
-    zenoh_listen: str = Field(
-        default="tcp/127.0.0.1:7447", description="the router endpoint agents connect to"
-    )
-    zenoh_connect: list[str] = Field(default_factory=list, description="other routers to mesh with")
-    zenoh_enabled: bool = True
-    api_host: str = "127.0.0.1"
-    api_port: int = Field(default=8000, ge=1, le=65535)
-    # connection diagnostic, cloud side (thesis §2.2.2)
-    degraded_rtt_ms: float = Field(default=400.0, gt=0)
-    loss_timeout_s: float = Field(default=1.5, gt=0)
-    ping_period_s: float = Field(default=0.2, gt=0)
-    # fleet stream and persistence
-    ws_min_interval_s: float = Field(
-        default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
-    )
-    persist_interval_s: float = Field(default=2.0, gt=0)
-    health_timeout_s: float = Field(default=2.0, gt=0)
-    command_timeout_s: float = Field(default=5.0, gt=0, le=60)
     bootstrap_token: str | None = Field(
         default=None, description="an operator token created at start if absent"
     )
+    # belongs in ``fleet``; stays here until app/api/routes/fleet.py (being rewritten) reads it there
+    ws_min_interval_s: float = Field(
+        default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
+    )
+    store: StoreSettings = Field(default_factory=StoreSettings)
+    redis: RedisSettings = Field(default_factory=RedisSettings)
+    celery: CelerySettings = Field(default_factory=CelerySettings)
+    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
+    api: ApiSettings = Field(default_factory=ApiSettings)
+    fleet: FleetSettings = Field(default_factory=FleetSettings)
+    riskmap: RiskMapSettings = Field(default_factory=RiskMapSettings)
+    robots: RobotNavSettings = Field(default_factory=RobotNavSettings)
 
     def resolved_datasets_dir(self) -> Path:
         """``datasets_dir``, else the data sets carried by the checkout or the installed package."""
         return self.datasets_dir if self.datasets_dir is not None else default_datasets_dir()
 
     def resolved_database_url(self) -> str:
-        """The store URL: ``database_url`` or a SQLite file under ``data_dir``."""
-        if self.database_url:
-            return self.database_url
+        """The store URL: ``store.database_url`` or a SQLite file under ``data_dir``."""
+        if self.store.database_url:
+            return self.store.database_url
         return f"sqlite:///{(self.data_dir / 'cloudnav.sqlite3').resolve()}"
+
+
+def _env_names(model: type[BaseSettings], path: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    prefix = str(model.model_config.get("env_prefix", ""))
+    for name, info in model.model_fields.items():
+        dotted = f"{path}{name}"
+        ann: Any = info.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseSettings):
+            out |= _env_names(ann, f"{dotted}.")
+            continue
+        alias = info.validation_alias  # a group's name outside its prefix
+        out[alias if isinstance(alias, str) else f"{prefix}{name}".upper()] = dotted
+    return out
+
+
+ENV_NAMES: dict[str, str] = _env_names(Settings)
+"""Environment variable -> dotted setting, derived from the classes above (the table of the docstring)."""

@@ -21,11 +21,12 @@ def cmd_navigator(args: argparse.Namespace) -> int:
     from app.navigation.crowd.planner import DynamicPlannerParams
     from app.navigator.robots.core import NavigatorParams
     from app.navigator.robots.service import NavigatorService
-    from app.navigator.robots.settings import RobotNavSettings
+    from app.settings import Settings
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    settings = RobotNavSettings()
-    endpoint = args.cloud or settings.zenoh_listen
+    cloud = Settings()
+    settings = cloud.robots
+    endpoint = args.cloud or cloud.zenoh.listen
     rate = args.rate if args.rate is not None else settings.navigator_rate_hz
     maps_dir = Path(args.maps_dir) if args.maps_dir else settings.resolved_maps_dir()
     if maps_dir is not None and not maps_dir.is_dir():

@@ -143,14 +143,15 @@ def cmd_riskmap(args: argparse.Namespace) -> int:
     from app.navigator.maps.build import compute_map
     from app.navigator.maps.exceptions import InvalidJobRequest
     from app.navigator.maps.repository import write_version_files
-    from app.navigator.maps.schema import JobLimits, validate_request
+    from app.navigator.maps.schema import validate_request
     from app.riskmap import MapInputError, PhysicsInputError
 
-    data_dir = Path(args.data).expanduser() if args.data else Settings().resolved_datasets_dir()
+    settings = Settings()
+    data_dir = Path(args.data).expanduser() if args.data else settings.resolved_datasets_dir()
     body = build_request(args)
     out = Path(args.out)
     try:
-        spec = validate_request(body, JobLimits.from_env(), data_dir=data_dir, allow_paths=True)
+        spec = validate_request(body, settings.riskmap.limits(), data_dir=data_dir, allow_paths=True)
         if spec.base_version is not None:
             raise InvalidJobRequest("base_version", "is for the service; the CLI builds one version")
         fmt = "{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}{postfix}]"

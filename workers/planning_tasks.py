@@ -22,11 +22,10 @@ log = logging.getLogger(__name__)
 
 
 @contextmanager
-def _plan_store() -> Iterator[tuple[Settings, Any]]:
+def _plan_store(settings: Settings) -> Iterator[tuple[Settings, Any]]:
     from app.store import Store
     from app.store.plans import PlanStore
 
-    settings = Settings()
     store = Store(settings.resolved_database_url())
     try:
         yield settings, PlanStore(store)
@@ -49,13 +48,13 @@ def _summary(public: dict[str, Any]) -> dict[str, Any]:
     return {"status": public.get("status"), **{k: m.get(k) for k in keys}}
 
 
-@shared_task(name="cloudnav.plan", acks_late=True, reject_on_worker_lost=True)
-def plan(plan_id: str) -> str | None:
+@shared_task(bind=True, name="cloudnav.plan", acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
+def plan(self: Any, plan_id: str) -> str | None:
     """Plan ``plan_id``; return the key of its result file (None if the request could not be served)."""
     from app.navigator.uav.exceptions import PlanningServiceError
     from app.navigator.uav.jobs import OFFLINE_REVISION, run_plan_job
 
-    with _plan_store() as (settings, plans):
+    with _plan_store(self.app.settings) as (settings, plans):
         row = plans.get_plan(plan_id)
         if row is None:
             log.warning("plan %s: no such record", plan_id)
@@ -82,13 +81,13 @@ def plan(plan_id: str) -> str | None:
         return key
 
 
-@shared_task(name="cloudnav.plan_repair", acks_late=True, reject_on_worker_lost=True)
-def repair(repair_id: str) -> str | None:
+@shared_task(bind=True, name="cloudnav.plan_repair", acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
+def repair(self: Any, repair_id: str) -> str | None:
     """Repair a plan on a new map version from its kept state; return the key of the repair's result."""
     from app.navigator.uav.exceptions import PlanningServiceError
     from app.navigator.uav.jobs import run_repair_job
 
-    with _plan_store() as (settings, plans):
+    with _plan_store(self.app.settings) as (settings, plans):
         row = plans.get_repair(repair_id)
         if row is None:
             log.warning("repair %s: no such record", repair_id)

@@ -103,13 +103,21 @@ def run_job(job_id: str, settings: Settings) -> str:
             raise RetryLater(f"job {job_id} is running on a live worker", FRESH_HEARTBEAT_S)
         started = claimed[0]
         attempt = started.attempt
-        return _compute(job_id, started, attempt, jobs, repo, settings.resolved_datasets_dir())
+        return _compute(
+            job_id, started, attempt, jobs, repo, settings.resolved_datasets_dir(), settings.riskmap.limits()
+        )
     finally:
         store.close()
 
 
 def _compute(
-    job_id: str, job: JobRecord, attempt: int, jobs: RiskJobStore, repo: RiskMapRepository, datasets: Path
+    job_id: str,
+    job: JobRecord,
+    attempt: int,
+    jobs: RiskJobStore,
+    repo: RiskMapRepository,
+    datasets: Path,
+    limits: JobLimits,
 ) -> str:
     from app.navigator.maps.build import compute_map
     from app.navigator.maps.exceptions import InvalidJobRequest
@@ -152,7 +160,7 @@ def _compute(
     hb.start()
     try:
         try:
-            spec = validate_request(job.request, JobLimits.from_env(), data_dir=datasets)
+            spec = validate_request(job.request, limits, data_dir=datasets)
             previous = repo.load(spec.base_version) if spec.base_version else None
             stored = compute_map(spec, datasets, progress, previous)
             progress(96.0, "writing")
@@ -219,7 +227,7 @@ def _fail(jobs: RiskJobStore, job_id: str, attempt: int, error: dict[str, Any]) 
 def build_riskmap(self: Any, job_id: str) -> str:
     """Build, store and register the risk map of job ``job_id``; returns its version key."""
     try:
-        return run_job(job_id, Settings())
+        return run_job(job_id, self.app.settings)
     except RetryLater as exc:
         log.info("risk-map job %s: %s; retrying in %.0f s", job_id, exc, exc.countdown_s)
         raise self.retry(countdown=exc.countdown_s, max_retries=MAX_RETRIES, exc=exc) from None

@@ -45,9 +45,9 @@ class FleetService:
         self.settings = settings
         self.store = store
         self.thresholds = LinkThresholds(
-            degraded_rtt_ms=settings.degraded_rtt_ms,
-            loss_timeout_s=settings.loss_timeout_s,
-            ping_period_s=settings.ping_period_s,
+            degraded_rtt_ms=settings.fleet.degraded_rtt_ms,
+            loss_timeout_s=settings.fleet.loss_timeout_s,
+            ping_period_s=settings.fleet.ping_period_s,
         )
         self.state = FleetState(self.thresholds)
         self.bus: CloudBus | None = None
@@ -68,10 +68,10 @@ class FleetService:
             )
         for ev in reversed(self.store.recent_events(100)):
             self._recent_events.append(_event_public(ev))
-        if self.settings.zenoh_enabled:
+        if self.settings.zenoh.enabled:
             self.bus = CloudBus(
-                self.settings.zenoh_listen,
-                self.settings.zenoh_connect,
+                self.settings.zenoh.listen,
+                self.settings.zenoh.connect,
                 on_telemetry=self._on_telemetry,
                 on_presence=self._on_presence,
                 on_pong=self._on_pong,
@@ -193,7 +193,7 @@ class FleetService:
 
     def _persister(self) -> None:
         while not self._stop.is_set():
-            self._persist_now.wait(self.settings.persist_interval_s)
+            self._persist_now.wait(self.settings.fleet.persist_interval_s)
             self._persist_now.clear()
             try:
                 self._flush()

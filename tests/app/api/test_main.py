@@ -7,7 +7,7 @@ from fastapi.testclient import TestClient
 
 from agents.common import AgentLink, AgentLinkConfig
 from app.api.main import create_app
-from app.settings import Settings
+from app.settings import FleetSettings, RedisSettings, Settings, StoreSettings, ZenohSettings
 from cloudnav.services import free_port
 from protocol import CommandAck, CommandResult, LinkReport, LinkState, RobotTelemetry
 
@@ -17,11 +17,11 @@ OPERATOR = "cn_test-operator-token-0123456789"
 def make_settings(tmp_path, store_url, zenoh_port):
     return Settings(
         data_dir=tmp_path,
-        database_url=store_url,
-        zenoh_listen=f"tcp/127.0.0.1:{zenoh_port}",
-        redis_url="redis://127.0.0.1:1/0",  # not needed here
+        store=StoreSettings(database_url=store_url),
+        zenoh=ZenohSettings(listen=f"tcp/127.0.0.1:{zenoh_port}"),
+        redis=RedisSettings(url="redis://127.0.0.1:1/0"),  # not needed here
         bootstrap_token=OPERATOR,
-        persist_interval_s=0.2,
+        fleet=FleetSettings(persist_interval_s=0.2),
     )
 
 
