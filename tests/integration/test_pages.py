@@ -88,11 +88,13 @@ class _Scan(HTMLParser):
 
 
 def test_web_files_write_no_html_and_have_no_inline_script():
-    js = sorted(WEB.rglob("*.js"))
-    html = sorted(WEB.rglob("*.html"))
+    # the project's own pages; web/static/vendor/ holds third-party code carried as it is (with its licence)
+    ours = [p for p in WEB.rglob("*") if "vendor" not in p.relative_to(WEB).parts]
+    js = sorted(p for p in ours if p.suffix == ".js")
+    html = sorted(p for p in ours if p.suffix == ".html")
     assert {p.parent.name for p in html} >= set(PAGES) and js
     sink = re.compile(r"\b(innerHTML|outerHTML|insertAdjacentHTML|document\.write|srcdoc)\b")
-    bad = [f"{p.relative_to(WEB)}:{i}: {line.strip()}"
+    bad = [f"{p.relative_to(WEB)}:{i}: {line.strip()[:160]}"
            for p in js for i, line in enumerate(p.read_text().splitlines(), 1) if sink.search(line)]
     assert not bad, "HTML parsed from strings:\n" + "\n".join(bad)
     logs = [f"{p.relative_to(WEB)}:{i}" for p in js
@@ -448,7 +450,7 @@ def test_html_sent_by_an_agent_or_a_user_is_shown_as_text(system, content, brows
 
 @pytest.mark.integration
 @pytest.mark.browser
-def test_a_refused_token_brings_up_the_token_form(system, content, browser):
+def test_a_refused_token_brings_up_the_token_form(system, content, browser, shots):
     """The server refuses a bad token before accepting the WebSocket (the page sees 1006, not 4401): the page
     checks the token over REST and asks for a new one instead of reconnecting for ever; with a good one typed
     in, it connects."""
@@ -458,6 +460,7 @@ def test_a_refused_token_brings_up_the_token_form(system, content, browser):
             page.goto(url_of(system, name, content).replace(TOKEN, "cn_not-a-valid-token"))
             page.wait_for_selector("#token-form:not([hidden])", timeout=10_000)
             assert page.locator("#token-form").is_visible()
+            page.screenshot(path=str(shots / f"{name}-refused-token-390x844.png"))
             assert page.evaluate("() => sessionStorage.getItem('cloudnav.token')") is None
             if name in ("dashboard", "robots"):
                 page.wait_for_timeout(3000)   # no reconnect loop with the bad token
