@@ -1,6 +1,13 @@
 """What every on-board agent shares: the Zenoh session lifecycle, presence, and the connection diagnostic."""
 
-from agents.common.link import AgentLink, AgentLinkConfig, zenoh_client_config
+from agents.common.link import AgentIdentity, AgentLink, AgentLinkConfig, IdentityError, zenoh_client_config
 from agents.common.settings import AgentSettings
 
-__all__ = ["AgentLink", "AgentLinkConfig", "AgentSettings", "zenoh_client_config"]
+__all__ = [
+    "AgentIdentity",
+    "AgentLink",
+    "AgentLinkConfig",
+    "AgentSettings",
+    "IdentityError",
+    "zenoh_client_config",
+]

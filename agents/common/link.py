@@ -7,16 +7,23 @@ closes the session and keeps reopening it until the cloud answers again, re-decl
 
 Commands arrive as Zenoh queries; they are handed to a worker thread so that a slow command (a MAVLink
 command waiting for its acknowledgement) never stalls the pings.
+
+On a ``tls/`` endpoint the agent proves who it is with the certificate the cloud issued it at enrolment
+(:class:`AgentIdentity`, an identity folder of ``ca.pem``, ``cert.pem``, ``key.pem``): the router admits
+only certificates of the fleet CA, and its access-control rules let the agent publish only under its own
+keys and answer only its own command queryable.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import queue
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -48,12 +55,55 @@ CommandHandler = Callable[[CommandRequest], CommandAck]
 LinkListener = Callable[[LinkState, LinkState], None]
 
 
-def zenoh_client_config(endpoint: str) -> zenoh.Config:
-    """A client-mode Zenoh config connecting to ``endpoint`` only (no multicast scouting)."""
+class IdentityError(ValueError):
+    """An identity folder that cannot be used (a file missing, or a certificate for another agent)."""
+
+
+@dataclass(frozen=True)
+class AgentIdentity:
+    """The agent's TLS files: the fleet CA to trust, its certificate (common name = agent id), its key."""
+
+    ca: Path
+    cert: Path
+    key: Path
+
+    @classmethod
+    def from_folder(cls, folder: Path) -> AgentIdentity:
+        """The identity folder ``cloudnav agent enroll --out`` wrote; :class:`IdentityError` if incomplete."""
+        ident = cls(folder / "ca.pem", folder / "cert.pem", folder / "key.pem")
+        missing = [p.name for p in (ident.ca, ident.cert, ident.key) if not p.is_file()]
+        if missing:
+            raise IdentityError(f"identity folder {folder} lacks {', '.join(missing)}")
+        return ident
+
+
+def zenoh_client_config(endpoint: str, identity: AgentIdentity | None = None) -> zenoh.Config:
+    """A client-mode Zenoh config connecting to ``endpoint`` only (no multicast scouting).
+
+    With ``identity``, TLS with the agent's certificate (mutual TLS); a ``tls/`` endpoint needs one.
+    """
+    if endpoint.startswith("tls/") and identity is None:
+        raise IdentityError(f"{endpoint} is a TLS endpoint: the agent needs its identity (--identity)")
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # the cloud re-opens its router when agents are enrolled or revoked: be back within ~0.1 s
+    # (zenoh's first reconnection attempt is otherwise 1 s after the loss)
+    retry = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+    conf.insert_json5("connect/retry", json.dumps(retry))
+    if identity is not None:
+        conf.insert_json5(
+            "transport/link/tls",
+            json.dumps(
+                {
+                    "root_ca_certificate": str(identity.ca),
+                    "connect_certificate": str(identity.cert),
+                    "connect_private_key": str(identity.key),
+                    "enable_mtls": True,
+                }
+            ),
+        )
     return conf
 
 
@@ -67,6 +117,7 @@ class AgentLinkConfig:
     thresholds: LinkThresholds = field(default_factory=LinkThresholds)
     reconnect_after_s: float = 3.0
     open_retry_s: float = 0.5
+    identity: AgentIdentity | None = None
 
 
 class AgentLink:
@@ -179,7 +230,7 @@ class AgentLink:
     def _open_session(self) -> bool:
         cfg = self.config
         try:
-            session = zenoh.open(zenoh_client_config(cfg.endpoint))
+            session = zenoh.open(zenoh_client_config(cfg.endpoint, cfg.identity))
         except Exception as exc:
             log.debug("cloud not reachable at %s: %s", cfg.endpoint, exc)
             return False

@@ -1,8 +1,10 @@
 """FleetService: the fleet state, the Zenoh bus, persistence and the event log, wired together.
 
 Lives in an API process (opened in its lifespan). Threads: a pinger that also applies the link rule
-every ping period (so a late or lost link is known within about one period of the threshold), and a
-persister that writes changed agents to the store (new agents at once).
+every ping period (so a late or lost link is known within about one period of the threshold), a
+persister that writes changed agents to the store (new agents at once), and, on a TLS bus, a watcher of
+the fleet CA's enrolments (``<data_dir>/pki``) that re-opens the router with new access-control rules
+when an agent is enrolled or revoked by another process (``cloudnav agent enroll|revoke``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from app.fleet.bus import CloudBus
+from app.fleet.pki import Enrolment, Identity, Pki
 from app.fleet.state import FleetChange, FleetState
 from app.settings import Settings
 from app.store import AgentRecord, EventRecord, Store
@@ -59,6 +62,13 @@ class FleetService:
         self._pending_events: list[EventRecord] = []
         self._event_listeners: list[EventListener] = []
         self.telemetry_count = 0
+        self.pki = Pki(settings.data_dir / "pki")
+        self._pki_fingerprint = ""
+        self._reload_lock = threading.Lock()
+        self._spoof_alerted: dict[tuple[str, str], float] = {}
+        self.spoof_alert_interval_s = 10.0
+        #: seconds from the last revocation to the router running without the agent's transport
+        self.last_revocation_s: float | None = None
 
     # -------------------------------------------------------------- lifecycle
     def start(self) -> None:
@@ -76,12 +86,17 @@ class FleetService:
                 on_presence=self._on_presence,
                 on_pong=self._on_pong,
                 on_event=self._on_agent_event,
+                pki=self.pki,
+                on_spoofed=self._on_spoofed,
             )
+            self._pki_fingerprint = self.pki.fingerprint()
             self.bus.open()
         self._threads = [
             threading.Thread(target=self._pinger, name="fleet-pinger", daemon=True),
             threading.Thread(target=self._persister, name="fleet-persister", daemon=True),
         ]
+        if self.bus is not None and self.bus.secure:
+            self._threads.append(threading.Thread(target=self._pki_watcher, name="fleet-pki", daemon=True))
         for t in self._threads:
             t.start()
 
@@ -112,6 +127,112 @@ class FleetService:
 
     def _on_agent_event(self, event: Event) -> None:
         self._record_event(event)
+
+    def _on_spoofed(self, kind: str, agent_id: str, claimed: str, key: str) -> None:
+        """A payload named another agent than its key: an alert (at most one per agent per interval)."""
+        now = time.monotonic()
+        last = self._spoof_alerted.get((kind, agent_id))
+        if last is not None and now - last < self.spoof_alert_interval_s:
+            return
+        self._spoof_alerted[(kind, agent_id)] = now
+        self._record_event(
+            Event(
+                source_kind="cloud",
+                source_id=agent_id,
+                t_unix_s=time.time(),
+                name="bus.spoofed_id",
+                severity=Severity.CRITICAL,
+                message=f"rejected a message on {key} that names {claimed!r}, not {kind} {agent_id!r}",
+                data={"kind": kind, "key": key, "claimed_id": claimed,
+                      "rejected_total": self.bus.spoofed if self.bus is not None else None},
+            )
+        )
+
+    # ------------------------------------------------------------ enrolment
+    @property
+    def bus_secured(self) -> bool:
+        """Whether the bus enforces mutual TLS and the access-control rules."""
+        return self.bus is not None and self.bus.secure
+
+    def enrolments(self) -> list[Enrolment]:
+        """Every agent the fleet CA has enrolled, revoked ones included."""
+        return self.pki.enrolments()
+
+    def enrol(self, agent_id: str, kind: str, actor: str) -> tuple[Enrolment, Identity]:
+        """Issue an agent's certificate and key (returned once, never kept) and let it on the bus.
+
+        Raises ``ValueError`` (bad id or kind) and :class:`~app.fleet.pki.PkiError` subclasses.
+        """
+        rec, identity = self.pki.enrol(agent_id, kind)
+        self._audit("agent.enrolled", Severity.INFO, rec, actor, f"{kind} {agent_id} enrolled by {actor}")
+        self.reload_access_control()
+        return rec, identity
+
+    def revoke(self, agent_id: str, actor: str) -> Enrolment:
+        """Revoke an agent: its id is denied everything and its open transport is closed at once."""
+        t0 = time.monotonic()
+        rec = self.pki.revoke(agent_id)
+        self.reload_access_control()
+        self.last_revocation_s = time.monotonic() - t0
+        self._audit(
+            "agent.revoked", Severity.WARNING, rec, actor,
+            f"{rec.kind} {agent_id} revoked by {actor}: cut off the bus in {self.last_revocation_s:.3f} s",
+        )
+        return rec
+
+    def _audit(self, name: str, severity: Severity, rec: Enrolment, actor: str, message: str) -> None:
+        log.warning("%s", message)
+        self._record_event(
+            Event(
+                source_kind="cloud",
+                source_id=rec.agent_id,
+                t_unix_s=time.time(),
+                name=name,
+                severity=severity,
+                message=message,
+                data={"kind": rec.kind, "serial": rec.serial_hex, "actor": actor,
+                      "bus_secured": self.bus_secured},
+            )
+        )
+        self._persist_now.set()
+
+    def reload_access_control(self) -> None:
+        """Re-open the router when the enrolled agents changed (Zenoh reads its rules at open only)."""
+        if self.bus is None or not self.bus.secure:
+            return
+        with self._reload_lock:
+            fingerprint = self.pki.fingerprint()
+            if fingerprint == self._pki_fingerprint:
+                return
+            before = {(e.kind, e.agent_id) for e in self.bus.enrolled}
+            down_s = self.bus.reload()
+            self._pki_fingerprint = fingerprint
+            after = {(e.kind, e.agent_id) for e in self.bus.enrolled}
+            log.info("router re-opened with %d enrolled agents in %.3f s", len(after), down_s)
+            for kind, agent_id in before - after:  # revoked: its token went with its transport
+                self._on_presence(kind, agent_id, False)
+        threading.Thread(target=self._reconcile_presence, name="fleet-presence", daemon=True).start()
+
+    def _reconcile_presence(self, after_s: float = 3.0) -> None:
+        """After a re-open: an agent whose token did not come back is gone (no delete was seen)."""
+        if self._stop.wait(after_s) or self.bus is None:
+            return
+        try:
+            alive = self.bus.present()
+        except Exception as exc:
+            log.debug("presence query failed: %s", exc)
+            return
+        for v in self.state.views():
+            if v.present and (v.kind, v.agent_id) not in alive:
+                self._on_presence(v.kind, v.agent_id, False)
+
+    def _pki_watcher(self, period_s: float = 0.1) -> None:
+        while not self._stop.wait(period_s):
+            try:
+                if self.pki.fingerprint() != self._pki_fingerprint:
+                    self.reload_access_control()
+            except Exception:
+                log.exception("re-opening the router for new enrolments failed; retrying")
 
     # ---------------------------------------------------------------- events
     def add_event_listener(self, listener: EventListener) -> None:
