@@ -39,7 +39,14 @@ def cmd_navigator(args: argparse.Namespace) -> int:
         print(f"cloudnav: error: {exc}", flush=True)
         return 2
     seed = args.seed if args.seed is not None else settings.navigator_seed
-    svc = NavigatorService(endpoint, maps_dir, params, np.random.default_rng(seed))
+    config = None
+    if endpoint.startswith("tls/"):  # the cloud's own certificate, from the fleet CA beside the store
+        from app.fleet.acl import cloud_client_config
+        from app.fleet.pki import Pki
+
+        pki = Pki(cloud.data_dir / "pki")
+        config = lambda: cloud_client_config(endpoint, pki)  # noqa: E731
+    svc = NavigatorService(endpoint, maps_dir, params, np.random.default_rng(seed), config=config)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,8 +54,11 @@ class NavigatorService:
     """Subscriptions, the loop thread and publications of the navigation manager."""
 
     def __init__(self, endpoint: str, maps_dir: Path | None, params: NavigatorParams,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, config: Callable[[], zenoh.Config] | None = None) -> None:
+        """``config`` makes the session's config (default: a plain client of ``endpoint``; on a TLS bus,
+        :func:`app.fleet.acl.cloud_client_config`, the cloud's own certificate)."""
         self.endpoint = endpoint
+        self._config = config or (lambda: zenoh_client_config(endpoint))
         self.maps_dir = maps_dir
         self.params = params
         self.core = NavigatorCore(self._map, params, rng)
@@ -71,7 +75,7 @@ class NavigatorService:
     # ---------------------------------------------------------------------------------------- lifecycle
     def start(self) -> None:
         zenoh.init_log_from_env_or("error")
-        s = zenoh.open(zenoh_client_config(self.endpoint))
+        s = zenoh.open(self._config())
         self._session = s
         self._declared = [
             s.declare_subscriber(robot_pattern("scan"), self._sample(RobotScan, self._on_scan)),
