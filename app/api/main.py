@@ -1,18 +1,26 @@
-"""The FastAPI application: ``create_app(settings)`` (no import-time singleton)."""
+"""The FastAPI application: ``create_app(settings)`` (no import-time singleton).
+
+One way for each concern: the routers are the explicit list :data:`ROUTERS`; what a capability needs at
+start (robot navigation subscribes to the bus) is its router's ``lifespan``, run after the app's own (FastAPI
+merges them at ``include_router``); every error body comes from :data:`app.api.errors.EXCEPTION_HANDLERS`;
+``/docs`` is Swagger UI from ``web/static/vendor/swagger-ui`` (no CDN), and ReDoc is off.
+"""
 
 from __future__ import annotations
 
-import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
-from fastapi.responses import RedirectResponse
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.api.auth import Role, authenticate, issue_token
+from app.api.errors import EXCEPTION_HANDLERS
 from app.api.metrics import Metrics
+from app.api.routes import fleet, plans, riskmaps, robot_nav, system
 from app.fleet.service import FleetService
 from app.resources import web_dir
 from app.settings import Settings
@@ -26,10 +34,11 @@ BOOTSTRAP_NAME = "bootstrap operator"
 #: The pages served by the API, one folder of ``web/`` each (shared assets under ``/static``).
 PAGES = ("dashboard", "riskmap", "plans", "robots")
 
-# Route modules, each exposing ``router``; a capability adds its module here.
-ROUTE_MODULES = ["app.api.routes.system", "app.api.routes.fleet", "app.api.routes.riskmaps"]
-ROUTE_MODULES.append("app.api.routes.plans")
-ROUTE_MODULES.append("app.api.routes.robot_nav")
+#: Every router of the API, in the order of the OpenAPI document.
+ROUTERS = (system.router, fleet.router, riskmaps.router, plans.router, robot_nav.router)
+
+#: Swagger UI's assets, served by the ``/static`` mount (``web/static/vendor/swagger-ui``, with its licence).
+SWAGGER_UI = "/static/vendor/swagger-ui"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -54,13 +63,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.fleet = fleet_service
         app.state.celery = create_celery(settings)
         app.state.metrics = Metrics(fleet_service)
-        for module in ROUTE_MODULES:  # a capability may subscribe to the bus at start
-            hook = getattr(importlib.import_module(module), "on_startup", None)
-            if hook is not None:
-                hook(app)
         log.info("CloudNav API ready (store %s)", store.engine.dialect.name)
         try:
-            yield
+            yield  # the routers' lifespans run inside this one
         finally:
             fleet_service.stop()
             store.close()
@@ -70,13 +75,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         summary="Plans and supervises navigation among people: drones over cities, robots in crowds",
         lifespan=lifespan,
+        exception_handlers=EXCEPTION_HANDLERS,
+        docs_url=None,
+        redoc_url=None,
+        swagger_ui_oauth2_redirect_url=None,
     )
-    for module in ROUTE_MODULES:
-        app.include_router(importlib.import_module(module).router)
+    for router in ROUTERS:
+        app.include_router(router)
     web = web_dir()
     for page in PAGES:
         app.mount(f"/{page}", StaticFiles(directory=web / page, html=True), name=page)
     app.mount("/static", StaticFiles(directory=web / "static"), name="static")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=app.openapi_url or "/openapi.json",
+            title=f"{app.title} API",
+            swagger_js_url=f"{SWAGGER_UI}/swagger-ui-bundle.js",
+            swagger_css_url=f"{SWAGGER_UI}/swagger-ui.css",
+            swagger_favicon_url=f"{SWAGGER_UI}/favicon-32x32.png",
+            swagger_ui_parameters={"validatorUrl": None},  # no badge fetched from the validator's host
+        )
 
     @app.get("/", include_in_schema=False)
     def root() -> RedirectResponse:

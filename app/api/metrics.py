@@ -45,4 +45,7 @@ class Metrics:
     def __init__(self, fleet: FleetService) -> None:
         self.registry = CollectorRegistry()
         self.registry.register(FleetCollector(fleet))  # type: ignore[arg-type]
-        self.ws_clients = Gauge("cloudnav_ws_clients", "Open fleet WebSocket streams", registry=self.registry)
+        self.ws_clients = Gauge(
+            "cloudnav_ws_clients", "Open WebSocket streams (fleet, risk-map jobs, robot navigation)",
+            registry=self.registry,
+        )

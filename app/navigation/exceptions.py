@@ -45,6 +45,8 @@ class NavigationError(Exception):
     """Base class of every expected navigation failure."""
 
     status: PlanStatus = PlanStatus.NO_PATH
+    #: the request field at fault (``"start"``, ``"goal"``, a parameter name), None when no one field is
+    field: str | None = None
 
 
 class StartBlocked(NavigationError):
@@ -54,6 +56,7 @@ class StartBlocked(NavigationError):
 
     def __init__(self, cell: tuple[int, int]) -> None:
         self.cell = (int(cell[0]), int(cell[1]))
+        self.field = "start"
         super().__init__(f"start cell {self.cell} is forbidden")
 
 
@@ -64,6 +67,7 @@ class GoalBlocked(NavigationError):
 
     def __init__(self, cell: tuple[int, int]) -> None:
         self.cell = (int(cell[0]), int(cell[1]))
+        self.field = "goal"
         super().__init__(f"goal cell {self.cell} is forbidden")
 
 
@@ -76,6 +80,7 @@ class OutsideMap(NavigationError):
         if which not in ("start", "goal"):
             raise ValueError(f"which must be 'start' or 'goal', got {which!r}")
         self.which = which
+        self.field = which
         self.cell = (int(cell[0]), int(cell[1]))
         self.shape = (int(shape[0]), int(shape[1]))
         super().__init__(f"{which} cell {self.cell} is outside the {self.shape[0]}x{self.shape[1]} map")
@@ -109,6 +114,7 @@ class InvalidParameter(NavigationError, ValueError):
 
     def __init__(self, name: str, reason: str) -> None:
         self.name = name
+        self.field = name
         self.reason = reason
         super().__init__(f"invalid parameter {name!r}: {reason}")
 

@@ -2,26 +2,35 @@
 
 from __future__ import annotations
 
-import asyncio
+import collections
 import time
+from collections.abc import Callable
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Query, WebSocket, status
+from fastapi import APIRouter, Query, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
 
-from app.api.auth import READ_ROLES, authenticate
-from app.api.deps import Commander, FleetDep, Reader
-from app.api.schemas import CommandOut, LinkOut, RobotCommandIn, UavCommandIn
-from app.api.streaming import run_until_disconnect
+from app.api.deps import Commander, FleetDep, Reader, StreamReader
+from app.api.errors import ApiError, error_responses
+from app.api.schemas import (
+    AgentPublic,
+    CommandPublic,
+    EventPublic,
+    FleetSnapshotPublic,
+    LinkPublic,
+    RobotCommandCreate,
+    UavCommandCreate,
+)
+from app.api.streaming import Deltas, StreamSource, Throttle, serve_stream
 from app.fleet.service import FleetService
 from app.fleet.state import AgentView
 from protocol import CommandResult
 
 router = APIRouter(prefix="/api/v1", tags=["fleet"])
 
-_STATUS = {
-    CommandResult.ACCEPTED: status.HTTP_200_OK,
+#: The HTTP status of an acknowledgement that is not ``accepted`` (the body is the error, code
+#: ``command_<result>``, the agent's message as the reason).
+_NOT_ACCEPTED = {
     CommandResult.REJECTED: status.HTTP_409_CONFLICT,
     CommandResult.UNSUPPORTED: status.HTTP_422_UNPROCESSABLE_CONTENT,
     CommandResult.INVALID: status.HTTP_422_UNPROCESSABLE_CONTENT,
@@ -29,42 +38,50 @@ _STATUS = {
     CommandResult.TIMEOUT: status.HTTP_504_GATEWAY_TIMEOUT,
 }
 
+_READ = error_responses(401, 422)
+_ONE = error_responses(401, 404, 422)
+_COMMAND = error_responses(401, 403, 404, 409, 422, 502, 504)
 
-def _agent_or_404(fleet: FleetService, kind: str, agent_id: str) -> AgentView:
+
+def _noun(kind: str) -> str:
+    return "vehicle" if kind == "uav" else "robot"
+
+
+def agent_or_404(fleet: FleetService, kind: str, agent_id: str) -> AgentView:
     view = fleet.state.view(kind, agent_id)
     if view is None:
-        noun = "vehicle" if kind == "uav" else "robot"
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no {noun} with id '{agent_id}'")
+        raise ApiError(404, f"{_noun(kind)}_not_found", f"no {_noun(kind)} with id '{agent_id}'")
     return view
 
 
-@router.get("/vehicles", summary="Every registered drone with its latest state")
+@router.get("/vehicles", response_model=list[AgentPublic], responses=_READ,
+            summary="Every registered drone with its latest state")
 def list_vehicles(fleet: FleetDep, _: Reader) -> list[dict[str, Any]]:
     return [v.public() for v in fleet.state.views("uav")]
 
 
-@router.get("/vehicles/{vehicle_id}", summary="One drone")
+@router.get("/vehicles/{vehicle_id}", response_model=AgentPublic, responses=_ONE, summary="One drone")
 def get_vehicle(vehicle_id: str, fleet: FleetDep, _: Reader) -> dict[str, Any]:
-    return _agent_or_404(fleet, "uav", vehicle_id).public()
+    return agent_or_404(fleet, "uav", vehicle_id).public()
 
 
-@router.get("/robots", summary="Every registered ground robot with its latest state")
+@router.get("/robots", response_model=list[AgentPublic], responses=_READ,
+            summary="Every registered ground robot with its latest state")
 def list_robots(fleet: FleetDep, _: Reader) -> list[dict[str, Any]]:
     return [v.public() for v in fleet.state.views("robot")]
 
 
-@router.get("/robots/{robot_id}", summary="One robot")
+@router.get("/robots/{robot_id}", response_model=AgentPublic, responses=_ONE, summary="One robot")
 def get_robot(robot_id: str, fleet: FleetDep, _: Reader) -> dict[str, Any]:
-    return _agent_or_404(fleet, "robot", robot_id).public()
+    return agent_or_404(fleet, "robot", robot_id).public()
 
 
-@router.get(
-    "/links", response_model=list[LinkOut], summary="The cloud's connection diagnostic for every agent"
-)
-def list_links(fleet: FleetDep, _: Reader) -> list[LinkOut]:
+@router.get("/links", response_model=list[LinkPublic], responses=_READ,
+            summary="The cloud's connection diagnostic for every agent")
+def list_links(fleet: FleetDep, _: Reader) -> list[LinkPublic]:
     return [
-        LinkOut(
-            kind=v.kind,
+        LinkPublic(
+            kind=v.kind,  # type: ignore[arg-type]
             id=v.agent_id,
             state=v.link_state,
             rtt_ms=v.link_rtt_ms,
@@ -76,7 +93,8 @@ def list_links(fleet: FleetDep, _: Reader) -> list[LinkOut]:
     ]
 
 
-@router.get("/events", summary="Recent events and alerts, newest first")
+@router.get("/events", response_model=list[EventPublic], responses=_READ,
+            summary="Recent events and alerts, newest first")
 def list_events(
     fleet: FleetDep, _: Reader, limit: int = Query(default=100, ge=1, le=500)
 ) -> list[dict[str, Any]]:
@@ -85,126 +103,113 @@ def list_events(
 
 def _send_command(
     fleet: FleetService, kind: str, agent_id: str, name: str, params: dict[str, Any], timeout_s: float
-) -> JSONResponse:
-    view = _agent_or_404(fleet, kind, agent_id)
+) -> CommandPublic:
+    view = agent_or_404(fleet, kind, agent_id)
     if not view.present:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT, detail=f"'{agent_id}' is disconnected: the command cannot reach it"
-        )
+        raise ApiError(409, "agent_disconnected",
+                       f"'{agent_id}' is disconnected: the command cannot reach it")
     ack = fleet.command(kind, agent_id, name, params, timeout_s)
     if ack is None:
-        raise HTTPException(
-            status.HTTP_504_GATEWAY_TIMEOUT,
-            detail=f"'{agent_id}' did not acknowledge '{name}' within {timeout_s:g} s",
+        raise ApiError(504, "command_timeout",
+                       f"'{agent_id}' did not acknowledge '{name}' within {timeout_s:g} s")
+    if ack.result is not CommandResult.ACCEPTED:
+        raise ApiError(
+            _NOT_ACCEPTED[ack.result],
+            f"command_{ack.result.value}",
+            f"'{agent_id}' answered {ack.result.value} to '{name}' (command {ack.command_id}): {ack.message}",
+            reason=ack.message or ack.result.value,
         )
-    out = CommandOut(
-        command_id=ack.command_id, result=ack.result.value, message=ack.message, t_unix_s=ack.t_unix_s
-    )
-    return JSONResponse(out.model_dump(), status_code=_STATUS[ack.result])
+    return CommandPublic(command_id=ack.command_id, result=ack.result, message=ack.message,
+                         t_unix_s=ack.t_unix_s)
 
 
-@router.post(
-    "/vehicles/{vehicle_id}/commands",
-    response_model=CommandOut,
-    summary="Command a drone (waits for its ack)",
-)
-async def command_vehicle(vehicle_id: str, body: UavCommandIn, fleet: FleetDep, _: Commander) -> JSONResponse:
-    return await run_in_threadpool(
-        _send_command, fleet, "uav", vehicle_id, body.name.value, body.params, body.timeout_s
-    )
+@router.post("/vehicles/{vehicle_id}/commands", response_model=CommandPublic, responses=_COMMAND,
+             summary="Command a drone (waits for its ack: 200 accepted; 409 rejected or disconnected, "
+                     "422 invalid or unsupported, 502 failed, 504 no answer)")
+async def command_vehicle(
+    vehicle_id: str, body: UavCommandCreate, fleet: FleetDep, _: Commander
+) -> CommandPublic:
+    params = body.params.model_dump(mode="json", exclude_unset=True)
+    return await run_in_threadpool(_send_command, fleet, "uav", vehicle_id, body.name, params,
+                                   body.timeout_s)
 
 
-@router.post(
-    "/robots/{robot_id}/commands", response_model=CommandOut, summary="Command a robot (waits for its ack)"
-)
-async def command_robot(robot_id: str, body: RobotCommandIn, fleet: FleetDep, _: Commander) -> JSONResponse:
-    return await run_in_threadpool(
-        _send_command, fleet, "robot", robot_id, body.name.value, body.params, body.timeout_s
-    )
+@router.post("/robots/{robot_id}/commands", response_model=CommandPublic, responses=_COMMAND,
+             summary="Command a robot (waits for its ack, as for drones)")
+async def command_robot(
+    robot_id: str, body: RobotCommandCreate, fleet: FleetDep, _: Commander
+) -> CommandPublic:
+    params = body.params.model_dump(mode="json", exclude_unset=True)
+    return await run_in_threadpool(_send_command, fleet, "robot", robot_id, body.name, params,
+                                   body.timeout_s)
 
 
-@router.get("/fleet", summary="Fleet snapshot (the WebSocket on the same path streams snapshot, then deltas)")
+@router.get("/fleet", response_model=FleetSnapshotPublic, responses=error_responses(401),
+            summary="Fleet snapshot (the WebSocket on the same path streams snapshot, then deltas)")
 def fleet_snapshot(fleet: FleetDep, _: Reader) -> dict[str, Any]:
     return {"type": "snapshot", "t_unix_s": time.time(), "agents": [v.public() for v in fleet.state.views()]}
 
 
-@router.websocket("/fleet")
-async def fleet_stream(websocket: WebSocket, token: str = Query(default="")) -> None:
-    """Snapshot first, then deltas of the agents that changed (each agent at most every ws_min_interval_s),
-    and events as they happen. Authenticate with ``?token=``."""
-    app = websocket.app
-    principal = await run_in_threadpool(authenticate, app.state.store, token) if token else None
-    if principal is None or principal.role not in READ_ROLES:
-        await websocket.close(code=4401 if principal is None else 4403, reason="invalid or missing token")
-        return
-    await websocket.accept()
-    fleet: FleetService = app.state.fleet
-    min_interval = app.state.settings.ws_min_interval_s
-    loop = asyncio.get_running_loop()
-    wake = asyncio.Event()
-    events: list[dict[str, Any]] = []
+class FleetStream(StreamSource):
+    """Snapshot (agents and recent events), then ``event`` messages as they happen and ``delta`` messages of
+    the agents that changed, each agent at most every ``ws_min_interval_s``."""
 
-    def on_change() -> None:
-        loop.call_soon_threadsafe(wake.set)
+    def __init__(self, fleet: FleetService, min_interval_s: float) -> None:
+        self.fleet = fleet
+        self.throttle = Throttle(min_interval_s)
+        self.versions: dict[tuple[str, str], int] = {}
+        self.events: collections.deque[dict[str, Any]] = collections.deque()  # appended from bus threads
+        self._wake: Callable[[], None] = lambda: None
 
-    def on_event(ev: dict[str, Any]) -> None:
-        def add() -> None:
-            events.append(ev)
-            wake.set()
+    def _on_event(self, ev: dict[str, Any]) -> None:
+        self.events.append(ev)
+        self._wake()
 
-        loop.call_soon_threadsafe(add)
+    def _on_change(self) -> None:
+        self._wake()
 
-    fleet.state.add_listener(on_change)
-    fleet.add_event_listener(on_event)
-    versions: dict[tuple[str, str], int] = {}
-    last_sent: dict[tuple[str, str], float] = {}
+    def subscribe(self, wake: Callable[[], None]) -> None:
+        self._wake = wake
+        self.fleet.state.add_listener(self._on_change)
+        self.fleet.add_event_listener(self._on_event)
 
-    async def sender() -> None:
-        views = fleet.state.views()
+    def unsubscribe(self) -> None:
+        self.fleet.state.remove_listener(self._on_change)
+        self.fleet.remove_event_listener(self._on_event)
+
+    async def snapshot(self) -> dict[str, Any]:
+        views = self.fleet.state.views()
         now = time.monotonic()
         for v in views:
-            versions[(v.kind, v.agent_id)] = v.version
-            last_sent[(v.kind, v.agent_id)] = now
-        await websocket.send_json(
-            {
-                "type": "snapshot",
-                "t_unix_s": time.time(),
-                "agents": [v.public() for v in views],
-                "events": fleet.recent_events(20),
-            }
-        )
-        while True:
-            try:
-                await asyncio.wait_for(wake.wait(), timeout=15.0)
-            except TimeoutError:
-                await websocket.send_json({"type": "keepalive", "t_unix_s": time.time()})
-                continue
-            wake.clear()
-            if events:
-                batch = events[:]
-                events.clear()
-                for ev in batch:
-                    await websocket.send_json({"type": "event", "event": ev})
-            now = time.monotonic()
-            due, next_due = [], None
-            for v in fleet.state.changed_since(versions):
-                key = (v.kind, v.agent_id)
-                wait = last_sent.get(key, -1e9) + min_interval - now
-                if wait <= 0:
-                    due.append(v)
-                    versions[key] = v.version
-                    last_sent[key] = now
-                else:
-                    next_due = wait if next_due is None else min(next_due, wait)
-            if due:
-                await websocket.send_json(
-                    {"type": "delta", "t_unix_s": time.time(), "agents": [v.public() for v in due]}
-                )
-            if next_due is not None:
-                loop.call_later(next_due, wake.set)
+            self.versions[(v.kind, v.agent_id)] = v.version
+            self.throttle.sent((v.kind, v.agent_id), now)
+        return {"type": "snapshot", "t_unix_s": time.time(), "agents": [v.public() for v in views],
+                "events": self.fleet.recent_events(20)}
 
-    try:
-        await run_until_disconnect(websocket, sender)
-    finally:
-        fleet.state.remove_listener(on_change)
-        fleet.remove_event_listener(on_event)
+    async def deltas(self) -> Deltas:
+        out = Deltas()
+        while self.events:
+            out.messages.append({"type": "event", "event": self.events.popleft()})
+        now = time.monotonic()
+        due = []
+        for v in self.fleet.state.changed_since(self.versions):
+            key = (v.kind, v.agent_id)
+            wait = self.throttle.wait(key, now)
+            if wait <= 0:
+                due.append(v)
+                self.versions[key] = v.version
+                self.throttle.sent(key, now)
+            else:
+                out.due_in_s = wait if out.due_in_s is None else min(out.due_in_s, wait)
+        if due:
+            agents = [v.public() for v in due]
+            out.messages.append({"type": "delta", "t_unix_s": time.time(), "agents": agents})
+        return out
+
+
+@router.websocket("/fleet")
+async def fleet_stream(websocket: WebSocket, _: StreamReader) -> None:
+    """Snapshot first, then deltas of the agents that changed (each agent at most every ws_min_interval_s),
+    and events as they happen. Authenticate with ``?token=`` (4401 / 4403 close codes when refused)."""
+    app = websocket.app
+    await serve_stream(websocket, FleetStream(app.state.fleet, app.state.settings.ws_min_interval_s))

@@ -2,8 +2,9 @@
 
 Thin: validate (pydantic for types and ranges, :mod:`app.navigator.uav.service` for what needs the map or the
 planner registry), record the job, hand it to a worker, return 202 with the job resource. Planning never
-runs in the API process (OMPL holds the GIL). 422 bodies have FastAPI's shape: ``detail[0].loc`` names the
-field, ``detail[0].type`` the cause (``start_outside_map``, ``goal_forbidden``, ``unknown_planner`` ...).
+runs in the API process (OMPL holds the GIL). A refused request raises the plan service's typed errors; the
+handlers answer 422 with ``error.field`` naming the field and ``error.code`` the cause (``start_outside_map``,
+``goal_forbidden``, ``unknown_planner`` ...).
 """
 
 from __future__ import annotations
@@ -12,18 +13,25 @@ import io
 import uuid
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, status
-from fastapi.responses import JSONResponse
+from fastapi import APIRouter, Depends, Query, Request, Response, status
 
 import app.store.plans as _plan_tables  # noqa: F401  (registers the plan tables before create_schema)
 from app.api.auth import Principal, Role
 from app.api.deps import CeleryDep, Reader, SettingsDep, StoreDep, require
+from app.api.errors import ApiError, error_responses
+from app.api.schemas import (
+    PlanCreate,
+    PlannerPublic,
+    PlanPublic,
+    PlanSummaryPublic,
+    RepairCreate,
+    RepairPublic,
+)
 from app.navigation import default_registry
-from app.navigator.uav.exceptions import PlanningServiceError, PlanRequestInvalid, StateMissing
+from app.navigator.uav.exceptions import PlanRequestInvalid
 from app.navigator.uav.files import PlanFiles
 from app.navigator.uav.jobs import OFFLINE_REVISION
 from app.navigator.uav.maps import open_map_repository
-from app.navigator.uav.requests import PlanCreate, RepairCreate
 from app.navigator.uav.service import load_map, prepare_repair, resolve_plan
 from app.settings import Settings
 from app.store.plans import PlanRecord, PlanStore, RepairRecord
@@ -45,9 +53,14 @@ def _registry(request: Request) -> Any:
     return reg
 
 
-def _unprocessable(exc: PlanRequestInvalid) -> JSONResponse:
-    return JSONResponse({"detail": [exc.as_detail()], "field": exc.field, "cause": exc.cause},
-                        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
+_PLAN_FILE = {
+    200: {
+        "description": "A QGroundControl .plan file (JSON), as an attachment",
+        "content": {"application/json": {"schema": {"type": "object", "additionalProperties": True}}},
+    },
+}
+_PNG = {200: {"description": "A PNG image", "content": {"image/png": {"schema": {"type": "string",
+                                                                               "format": "binary"}}}}}
 
 
 def _links(plan_id: str) -> dict[str, str]:
@@ -92,11 +105,20 @@ def _repair_resource(row: RepairRecord, settings: Settings, *, with_result: bool
 def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRecord:
     row = plans.get_plan(plan_id) if len(plan_id) <= 32 else None
     if row is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no plan with id '{plan_id}'")
+        raise ApiError(404, "plan_not_found", f"no plan with id '{plan_id}'")
     return row
 
 
-@router.get("/plans/planners", summary="Registered planners, their parameters (type, default, range)")
+def _repair_or_404(plans: PlanStore, plan_id: str, repair_id: str) -> RepairRecord:
+    _plan_or_404(plans, plan_id)
+    rrow = plans.get_repair(repair_id) if len(repair_id) <= 32 else None
+    if rrow is None or rrow.plan_id != plan_id:
+        raise ApiError(404, "repair_not_found", f"plan '{plan_id}' has no repair '{repair_id}'")
+    return rrow
+
+
+@router.get("/plans/planners", response_model=list[PlannerPublic], responses=error_responses(401),
+            summary="Registered planners, their parameters (type, default, range)")
 def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
     reg = _registry(request)
     out = []
@@ -104,8 +126,7 @@ def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
         info = reg.info(name)
         out.append({
             "name": name, "randomised": info.randomised, "doc": info.doc,
-            "repair": "borderland" if name in ("riskastar", "astar", "rastar") else (
-                "online" if name in ("riskrrtx", "dynamic_rrtstar") else None),
+            "repair": info.repair,
             "params": [{"name": s.name, "type": s.kind.__name__, "default": s.default, "min": s.low,
                         "max": s.high, "choices": list(s.choices) if s.choices else None, "doc": s.doc}
                        for s in info.params],
@@ -113,23 +134,22 @@ def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
     return out
 
 
-@router.post("/plans", status_code=status.HTTP_202_ACCEPTED,
+@router.post("/plans", status_code=status.HTTP_202_ACCEPTED, response_model=PlanPublic,
+             responses=error_responses(401, 403, 422),
              summary="Plan a flight on a stored risk map (runs on a worker; poll the returned job)")
-def create_plan(body: PlanCreate, request: Request, store: StoreDep, settings: SettingsDep,
-                celery: CeleryDep, who: PlanRequester) -> Any:
-    try:
-        resolve_plan(body, open_map_repository(settings.data_dir), _registry(request), seed=0)
-    except PlanRequestInvalid as exc:
-        return _unprocessable(exc)
+def create_plan(body: PlanCreate, request: Request, response: Response, store: StoreDep,
+                settings: SettingsDep, celery: CeleryDep, who: PlanRequester) -> Any:
+    resolve_plan(body, open_map_repository(settings.data_dir), _registry(request), seed=0)
     plans = PlanStore(store)
     plan_id = uuid.uuid4().hex
     row = plans.create_plan(plan_id, body.model_dump(mode="json"), name=body.name, owner=who.name)
     celery.send_task(PLAN_TASK, args=[plan_id])
-    return JSONResponse(_plan_resource(row, settings, plans), status_code=status.HTTP_202_ACCEPTED,
-                        headers={"Location": f"/api/v1/plans/{plan_id}"})
+    response.headers["Location"] = f"/api/v1/plans/{plan_id}"
+    return _plan_resource(row, settings, plans)
 
 
-@router.get("/plans", summary="Plans, newest first")
+@router.get("/plans", response_model=list[PlanSummaryPublic], responses=error_responses(401, 422),
+            summary="Plans, newest first")
 def list_plans(
     store: StoreDep, _: Reader, limit: int = Query(default=50, ge=1, le=500)
 ) -> list[dict[str, Any]]:
@@ -138,24 +158,27 @@ def list_plans(
              "links": _links(r.plan_id)} for r in PlanStore(store).list_plans(limit)]
 
 
-@router.get("/plans/{plan_id}", summary="One plan: job status, progress, and the result when done")
+@router.get("/plans/{plan_id}", response_model=PlanPublic, responses=error_responses(401, 404, 422),
+            summary="One plan: job status, progress, and the result when done")
 def get_plan(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader) -> dict[str, Any]:
     plans = PlanStore(store)
     return _plan_resource(_plan_or_404(plans, plan_id), settings, plans)
 
 
-@router.get("/plans/{plan_id}/mission.plan", summary="QGroundControl .plan of the offline path")
+@router.get("/plans/{plan_id}/mission.plan", response_class=Response,
+            responses={**_PLAN_FILE, **error_responses(401, 404, 409, 422)},
+            summary="QGroundControl .plan of the offline path")
 def get_mission_plan(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader) -> Response:
     row = _plan_or_404(PlanStore(store), plan_id)
     files = PlanFiles(settings.data_dir, row.plan_id)
     if not files.exists("mission.plan"):
-        raise HTTPException(status.HTTP_409_CONFLICT,
-                            detail=f"plan '{plan_id}' is {row.status}: no flyable path to export")
+        raise ApiError(409, "plan_not_ready", f"plan '{plan_id}' is {row.status}: no flyable path to export")
     return Response(files.read_text("mission.plan"), media_type="application/json",
                     headers={"Content-Disposition": f'attachment; filename="cloudnav_{plan_id}.plan"'})
 
 
-@router.get("/plans/{plan_id}/riskmap.png",
+@router.get("/plans/{plan_id}/riskmap.png", response_class=Response,
+            responses={**_PNG, **error_responses(401, 404, 422)},
             summary="The risk map of a version as an image, one block of pixels per cell, row 0 north")
 def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Reader,
                     version: str | None = Query(default=None, max_length=80)) -> Response:
@@ -164,8 +187,8 @@ def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Rea
     row = _plan_or_404(PlanStore(store), plan_id)
     try:
         stored = load_map(open_map_repository(settings.data_dir), version or row.map_version, "version")
-    except PlanRequestInvalid as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=exc.message) from None
+    except PlanRequestInvalid as exc:  # a missing image is a 404, not a bad request
+        raise ApiError(404, "riskmap_not_found", exc.message, field=exc.field) from None
     rows, cols = stored.total_per_h.shape
     s = max(1, min(8, 800 // max(rows, cols)))
     img = render_preview(stored.total_per_h, scale=s).crop((0, 0, cols * s, rows * s))
@@ -174,60 +197,47 @@ def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Rea
     return Response(buf.getvalue(), media_type="image/png", headers={"Cache-Control": "max-age=3600"})
 
 
-@router.post("/plans/{plan_id}/repair", status_code=status.HTTP_202_ACCEPTED,
+@router.post("/plans/{plan_id}/repair", status_code=status.HTTP_202_ACCEPTED, response_model=RepairPublic,
+             responses=error_responses(401, 403, 404, 409, 422),
              summary="Repair the plan on a new map version from the current position (Borderland or "
                      "riskRRT^X online, on the kept state); optionally also plan from scratch")
-def create_repair(plan_id: str, body: RepairCreate, store: StoreDep, settings: SettingsDep,
-                  celery: CeleryDep, _: PlanRequester) -> Any:
+def create_repair(plan_id: str, body: RepairCreate, response: Response, store: StoreDep,
+                  settings: SettingsDep, celery: CeleryDep, _: PlanRequester) -> Any:
     plans = PlanStore(store)
     row = _plan_or_404(plans, plan_id)
     if row.state_revision is None:
         why = "has not finished yet" if row.status in ("queued", "running") else (
             "failed" if row.status == "failed" else
             f"was made with {row.planner}, which keeps no repair state")
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"plan '{plan_id}' cannot be repaired: it {why}")
+        raise ApiError(409, "not_repairable", f"plan '{plan_id}' cannot be repaired: it {why}")
     files = PlanFiles(settings.data_dir, plan_id)
-    try:
-        state = files.load_state(row.state_revision, with_tree=False)
-        prepare_repair(state, body, open_map_repository(settings.data_dir))
-    except PlanRequestInvalid as exc:
-        return _unprocessable(exc)
-    except StateMissing as exc:
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(exc)) from None
-    except PlanningServiceError as exc:  # pragma: no cover - defensive
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(exc)) from None
+    state = files.load_state(row.state_revision, with_tree=False)  # StateMissing: 409 by the handlers
+    prepare_repair(state, body, open_map_repository(settings.data_dir))
     repair_id = uuid.uuid4().hex
     rrow = plans.create_repair(repair_id, plan_id, body.model_dump(mode="json"), row.state_revision)
     celery.send_task(REPAIR_TASK, args=[repair_id])
-    return JSONResponse(_repair_resource(rrow, settings), status_code=status.HTTP_202_ACCEPTED,
-                        headers={"Location": f"/api/v1/plans/{plan_id}/repairs/{repair_id}"})
-
-
-@router.get("/plans/{plan_id}/repairs/{repair_id}", summary="One repair: status, and the result when done")
-def get_repair(
-    plan_id: str, repair_id: str, store: StoreDep, settings: SettingsDep, _: Reader
-) -> dict[str, Any]:
-    plans = PlanStore(store)
-    _plan_or_404(plans, plan_id)
-    rrow = plans.get_repair(repair_id) if len(repair_id) <= 32 else None
-    if rrow is None or rrow.plan_id != plan_id:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"plan '{plan_id}' has no repair '{repair_id}'")
+    response.headers["Location"] = f"/api/v1/plans/{plan_id}/repairs/{repair_id}"
     return _repair_resource(rrow, settings)
 
 
-@router.get("/plans/{plan_id}/repairs/{repair_id}/mission.plan", summary="QGroundControl .plan of a repair")
+@router.get("/plans/{plan_id}/repairs/{repair_id}", response_model=RepairPublic,
+            responses=error_responses(401, 404, 422), summary="One repair: status, and the result when done")
+def get_repair(
+    plan_id: str, repair_id: str, store: StoreDep, settings: SettingsDep, _: Reader
+) -> dict[str, Any]:
+    return _repair_resource(_repair_or_404(PlanStore(store), plan_id, repair_id), settings)
+
+
+@router.get("/plans/{plan_id}/repairs/{repair_id}/mission.plan", response_class=Response,
+            responses={**_PLAN_FILE, **error_responses(401, 404, 409, 422)},
+            summary="QGroundControl .plan of a repair")
 def get_repair_mission_plan(plan_id: str, repair_id: str, store: StoreDep, settings: SettingsDep,
                             _: Reader) -> Response:
-    plans = PlanStore(store)
-    _plan_or_404(plans, plan_id)
-    rrow = plans.get_repair(repair_id) if len(repair_id) <= 32 else None
-    if rrow is None or rrow.plan_id != plan_id:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"plan '{plan_id}' has no repair '{repair_id}'")
+    rrow = _repair_or_404(PlanStore(store), plan_id, repair_id)
     files = PlanFiles(settings.data_dir, plan_id)
     rel = f"repairs/{repair_id}.plan"
     if not files.exists(rel):
-        raise HTTPException(status.HTTP_409_CONFLICT,
-                            detail=f"repair '{repair_id}' is {rrow.status}: no path")
+        raise ApiError(409, "repair_not_ready", f"repair '{repair_id}' is {rrow.status}: no path")
     return Response(files.read_text(rel), media_type="application/json",
                     headers={"Content-Disposition": f'attachment; filename="cloudnav_{repair_id}.plan"'})
 

@@ -2,36 +2,33 @@
 progress events in order), download its results, and update its population (a new version).
 
 Roles: viewers read, operators submit. A request's id is the content hash of its inputs, so the same
-inputs twice return the same job (and its stored result). Bad input: 422 with the failing ``field``.
+inputs twice return the same job (and its stored result). Bad input: 422 naming the failing ``field``
+(pydantic's checks of :class:`~app.api.schemas.riskmaps.RiskMapCreate`, then the Map Manager's
+:func:`~app.navigator.maps.schema.validate_request`, whose :class:`InvalidJobRequest` the handlers answer).
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
-import os
 import time
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Body, HTTPException, Query, WebSocket, status
+from fastapi import APIRouter, Query, Response, WebSocket, WebSocketException, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse
 
 import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before create_schema)
-from app.api.auth import READ_ROLES, authenticate
-from app.api.deps import CeleryDep, Commander, Reader, SettingsDep, StoreDep
-from app.api.streaming import run_until_disconnect
+from app.api.deps import WS_NOT_FOUND, CeleryDep, Commander, Reader, SettingsDep, StoreDep, StreamReader
+from app.api.errors import ApiError, error_responses
+from app.api.schemas import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
+from app.api.streaming import Deltas, StreamSource, serve_stream
 from app.navigator.maps.exceptions import InvalidJobRequest
 from app.navigator.maps.jobs import JobRecord, JobState, advance
 from app.navigator.maps.repository import RiskMapRepository
-from app.navigator.maps.schema import (
-    JobLimits,
-    PopulationIn,
-    RiskMapRequestIn,
-    validate_request,
-    with_population,
-)
+from app.navigator.maps.schema import validate_request, with_population
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
@@ -46,22 +43,10 @@ _FILES = {
     "preview.png": ("preview.png", "image/png"),
 }
 
-
-def stale_after_s() -> float:
-    """A running job whose heartbeat is older than this is re-enqueued (``CLOUDNAV_RISKJOB_STALE_S``)."""
-    return float(os.environ.get("CLOUDNAV_RISKJOB_STALE_S", "60"))
-
-
-def _unprocessable(exc: InvalidJobRequest) -> JSONResponse:
-    loc = ["body", *[p for p in exc.field.replace("[", ".[").split(".") if p]]
-    return JSONResponse(
-        {
-            "detail": [{"loc": loc, "msg": exc.reason, "type": "value_error"}],
-            "field": exc.field,
-            "reason": exc.reason,
-        },
-        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
-    )
+_SUBMITTED = {
+    200: {"model": RiskMapJobPublic, "description": "The same inputs were already mapped: the stored result"},
+    **error_responses(401, 403, 422),
+}
 
 
 def _repo(settings: Settings) -> RiskMapRepository:
@@ -75,14 +60,14 @@ def _enqueue(celery: Any, job_id: str) -> None:
 def _job_or_404(jobs: RiskJobStore, job_id: str) -> JobRecord:
     job = jobs.get(job_id)
     if job is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no risk-map job with id '{job_id}'")
+        raise ApiError(404, "riskmap_not_found", f"no risk-map job with id '{job_id}'")
     return job
 
 
-def _revive_if_stale(jobs: RiskJobStore, celery: Any, job: JobRecord) -> JobRecord:
-    """Re-enqueue a running job whose worker stopped beating, or a queued one nobody took."""
+def _revive_if_stale(jobs: RiskJobStore, celery: Any, job: JobRecord, limit: float) -> JobRecord:
+    """Re-enqueue a running job whose worker stopped beating for ``limit`` seconds
+    (``riskmap.stale_after_s``), or a queued one nobody took for that long."""
     now = time.time()
-    limit = stale_after_s()
     if job.state is JobState.RUNNING and (job.heartbeat_unix_s or job.updated_unix_s) < now - limit:
         new = jobs.update(
             job.job_id,
@@ -96,8 +81,6 @@ def _revive_if_stale(jobs: RiskJobStore, celery: Any, job: JobRecord) -> JobReco
             _enqueue(celery, job.job_id)
             return new
     elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit:
-        from dataclasses import replace
-
         new = jobs.update(
             job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
         )
@@ -120,13 +103,8 @@ def _resource(job: JobRecord, repo: RiskMapRepository) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------- submit
-_BODY_DOC = {
-    "requestBody": {"content": {"application/json": {"schema": RiskMapRequestIn.model_json_schema()}}}
-}
-
-
-def _submit(store: Store, settings: Settings, celery: Any, body: Any) -> JSONResponse:
-    spec = validate_request(body, JobLimits.from_env(), data_dir=settings.resolved_datasets_dir())
+def _submit(store: Store, settings: Settings, celery: Any, body: dict[str, Any], response: Response) -> Any:
+    spec = validate_request(body, settings.riskmap.limits(), data_dir=settings.resolved_datasets_dir())
     jobs = RiskJobStore(store)
     if spec.base_version is not None and not _repo(settings).exists(spec.base_version):
         raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")
@@ -134,31 +112,28 @@ def _submit(store: Store, settings: Settings, celery: Any, body: Any) -> JSONRes
     if enqueue:
         _enqueue(celery, job.job_id)
     else:
-        job = _revive_if_stale(jobs, celery, job)
-    code = status.HTTP_200_OK if job.state is JobState.SUCCEEDED else status.HTTP_202_ACCEPTED
-    return JSONResponse(
-        _resource(job, _repo(settings)),
-        status_code=code,
-        headers={"Location": f"/api/v1/riskmaps/{job.job_id}"},
-    )
+        job = _revive_if_stale(jobs, celery, job, settings.riskmap.stale_after_s)
+    response.status_code = status.HTTP_200_OK if job.state is JobState.SUCCEEDED else status.HTTP_202_ACCEPTED
+    response.headers["Location"] = f"/api/v1/riskmaps/{job.job_id}"
+    return _resource(job, _repo(settings))
 
 
 @router.post(
     "/riskmaps",
     status_code=status.HTTP_202_ACCEPTED,
+    response_model=RiskMapJobPublic,
+    responses=_SUBMITTED,
     summary="Submit a risk-map job (202 + job; the same inputs again return the same job / stored result)",
-    openapi_extra=_BODY_DOC,
 )
 def submit_riskmap(
-    store: StoreDep, settings: SettingsDep, celery: CeleryDep, _: Commander, body: Any = Body(...)
-) -> Response:
-    try:
-        return _submit(store, settings, celery, body)
-    except InvalidJobRequest as exc:
-        return _unprocessable(exc)
+    body: RiskMapCreate, response: Response, store: StoreDep, settings: SettingsDep, celery: CeleryDep,
+    _: Commander,
+) -> Any:
+    return _submit(store, settings, celery, body.model_dump(mode="json", exclude_unset=True), response)
 
 
-@router.get("/riskmaps", summary="Risk-map jobs, newest first, and the stored versions")
+@router.get("/riskmaps", response_model=RiskMapsPublic, responses=error_responses(401, 422),
+            summary="Risk-map jobs, newest first, and the stored versions")
 def list_riskmaps(
     store: StoreDep, _: Reader, limit: int = Query(default=100, ge=1, le=1000)
 ) -> dict[str, Any]:
@@ -166,77 +141,93 @@ def list_riskmaps(
     return {"jobs": [j.public() for j in jobs.list_jobs(limit)], "versions": jobs.list_versions()}
 
 
-@router.get("/riskmaps/{job_id}", summary="One job: state, percent, phase, version id, statistics")
+@router.get("/riskmaps/{job_id}", response_model=RiskMapJobPublic, responses=error_responses(401, 404, 422),
+            summary="One job: state, percent, phase, version id, statistics")
 def get_riskmap(
     job_id: str, store: StoreDep, settings: SettingsDep, celery: CeleryDep, _: Reader
 ) -> dict[str, Any]:
     jobs = RiskJobStore(store)
-    job = _revive_if_stale(jobs, celery, _job_or_404(jobs, job_id))
+    job = _revive_if_stale(jobs, celery, _job_or_404(jobs, job_id), settings.riskmap.stale_after_s)
     return _resource(job, _repo(settings))
 
 
 @router.put(
     "/riskmaps/{job_id}/population",
     status_code=status.HTTP_202_ACCEPTED,
+    response_model=RiskMapJobPublic,
+    responses={**_SUBMITTED, **error_responses(404, 409)},
     summary="A new population layer for the area: a new map version recording the differential map (4.10)",
-    openapi_extra={
-        "requestBody": {"content": {"application/json": {"schema": PopulationIn.model_json_schema()}}}
-    },
 )
 def put_population(
     job_id: str,
+    body: PopulationCreate,
+    response: Response,
     store: StoreDep,
     settings: SettingsDep,
     celery: CeleryDep,
     _: Commander,
-    body: Any = Body(...),
-) -> Response:
+) -> Any:
     jobs = RiskJobStore(store)
     base = _job_or_404(jobs, job_id)
     if base.state is not JobState.SUCCEEDED:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT,
-            detail=f"job '{job_id}' is {base.state.value}: update it once it succeeded",
-        )
-    try:
-        request = with_population(base.request, body, base_version=job_id)
-        return _submit(store, settings, celery, request)
-    except InvalidJobRequest as exc:
-        return _unprocessable(exc)
+        raise ApiError(409, "riskmap_not_ready", f"job '{job_id}' is {base.state.value}: update it once it "
+                       "succeeded")
+    request = with_population(base.request, body.model_dump(mode="json", exclude_unset=True),
+                              base_version=job_id)
+    return _submit(store, settings, celery, request, response)
 
 
 # --------------------------------------------------------------------------------------- results
-def _stored_dir(store: Store, settings: Settings, job_id: str) -> Any:
+def _stored_dir(store: Store, settings: Settings, job_id: str) -> Path:
     job = _job_or_404(RiskJobStore(store), job_id)
     repo = _repo(settings)
     if job.state is not JobState.SUCCEEDED or not repo.exists(job_id):
-        raise HTTPException(
-            status.HTTP_409_CONFLICT, detail=f"job '{job_id}' is {job.state.value}: no result yet"
-        )
+        raise ApiError(409, "riskmap_not_ready", f"job '{job_id}' is {job.state.value}: no result yet")
     return repo.path(job_id)
 
 
-@router.get("/riskmaps/{job_id}/stats", summary="JSON statistics of the map (per event min/max/mean, ELOS)")
+_RESULT_ERRORS = error_responses(401, 404, 409, 422)
+
+
+@router.get(
+    "/riskmaps/{job_id}/stats",
+    response_class=Response,
+    responses={
+        200: {
+            "description": "The map's statistics as stored with it",
+            "content": {"application/json": {"schema": {"type": "object", "additionalProperties": True}}},
+        },
+        **_RESULT_ERRORS,
+    },
+    summary="JSON statistics of the map (per event min/max/mean, ELOS)",
+)
 def get_stats(job_id: str, store: StoreDep, settings: SettingsDep, _: Reader) -> Response:
     d = _stored_dir(store, settings, job_id)
     return Response((d / "stats.json").read_bytes(), media_type="application/json")
 
 
 @router.get(
-    "/riskmaps/{job_id}/bands/{band}", summary="Raw values of one band: little-endian float32, row 0 north"
+    "/riskmaps/{job_id}/bands/{band}",
+    response_class=Response,
+    responses={
+        200: {
+            "description": "little-endian float32, rows x cols (headers X-Rows, X-Cols), row 0 north",
+            "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
+        },
+        **_RESULT_ERRORS,
+    },
+    summary="Raw values of one band: little-endian float32, row 0 north",
 )
 def get_band(job_id: str, band: str, store: StoreDep, settings: SettingsDep, _: Reader) -> Response:
-    d = _stored_dir(store, settings, job_id)
+    _stored_dir(store, settings, job_id)
     stored = _repo(settings).load(job_id)
     if band == "total":
         arr = stored.total_per_h
     elif band in stored.bands:
         arr = stored.bands[band]
     else:
-        raise HTTPException(
-            status.HTTP_404_NOT_FOUND, detail=f"no band '{band}'; bands: total, {', '.join(stored.bands)}"
-        )
-    del d
+        raise ApiError(404, "band_not_found", f"no band '{band}'; bands: total, {', '.join(stored.bands)}",
+                       field="band")
     rows, cols = arr.shape
     return Response(
         np.ascontiguousarray(arr, dtype="<f4").tobytes(),
@@ -245,62 +236,77 @@ def get_band(job_id: str, band: str, store: StoreDep, settings: SettingsDep, _: 
     )
 
 
-@router.get("/riskmaps/{job_id}/{filename}", summary="raster.tif, layers.tif, diff.tif or preview.png")
-def get_file(job_id: str, filename: str, store: StoreDep, settings: SettingsDep, _: Reader) -> Response:
+@router.get(
+    "/riskmaps/{job_id}/{filename}",
+    response_class=FileResponse,
+    responses={
+        200: {
+            "description": "raster.tif, layers.tif, diff.tif (GeoTIFF) or preview.png",
+            "content": {
+                "image/tiff": {"schema": {"type": "string", "format": "binary"}},
+                "image/png": {"schema": {"type": "string", "format": "binary"}},
+            },
+        },
+        **_RESULT_ERRORS,
+    },
+    summary="raster.tif, layers.tif, diff.tif or preview.png",
+)
+def get_file(job_id: str, filename: str, store: StoreDep, settings: SettingsDep, _: Reader) -> FileResponse:
     if filename not in _FILES:
-        raise HTTPException(
-            status.HTTP_404_NOT_FOUND, detail=f"no file '{filename}'; files: {', '.join(_FILES)}"
-        )
+        raise ApiError(404, "file_not_found", f"no file '{filename}'; files: {', '.join(_FILES)}",
+                       field="filename")
     d = _stored_dir(store, settings, job_id)
     name, media = _FILES[filename]
     if not (d / name).is_file():
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"version '{job_id}' has no {name}")
+        raise ApiError(404, "file_not_found", f"version '{job_id}' has no {name}", field="filename")
     return FileResponse(d / name, media_type=media, filename=f"riskmap_{job_id}_{name}")
 
 
 # --------------------------------------------------------------------------------------- stream
+class JobStream(StreamSource):
+    """Snapshot of the job, then one ``progress`` message per state change (``seq`` increasing), the last
+    one (a final state) with the whole resource; then the server closes."""
+
+    poll_s = 0.1
+
+    def __init__(self, jobs: RiskJobStore, settings: Settings, celery: Any, job: JobRecord) -> None:
+        self.jobs, self.repo, self.celery, self.job = jobs, _repo(settings), celery, job
+        self.stale_after_s = settings.riskmap.stale_after_s
+        self.seq = job.seq
+
+    async def snapshot(self) -> dict[str, Any]:
+        current = await run_in_threadpool(_resource, self.job, self.repo)
+        self.seq = current["seq"]
+        self.finished = self.job.terminal
+        return {"type": "snapshot", "job": current}
+
+    async def deltas(self) -> Deltas:
+        out = Deltas()
+        for ev in await run_in_threadpool(self.jobs.events_since, self.job.job_id, self.seq):
+            self.seq = ev["seq"]
+            if ev["state"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
+                self.finished = True
+                j = await run_in_threadpool(self.jobs.get, self.job.job_id)
+                body = await run_in_threadpool(_resource, j, self.repo) if j else {}
+                out.messages.append({"type": "progress", "job": {**body, **ev, "id": self.job.job_id}})
+                break
+            out.messages.append({"type": "progress", "job": {**ev, "id": self.job.job_id}})
+        return out
+
+    async def on_keepalive(self) -> None:
+        j = await run_in_threadpool(self.jobs.get, self.job.job_id)
+        if j is not None:
+            await run_in_threadpool(_revive_if_stale, self.jobs, self.celery, j, self.stale_after_s)
+
+
 @router.websocket("/riskmaps/{job_id}")
-async def riskmap_stream(websocket: WebSocket, job_id: str, token: str = Query(default="")) -> None:
+async def riskmap_stream(websocket: WebSocket, job_id: str, _: StreamReader) -> None:
     """Snapshot of the job first, then one ``progress`` message per change (``seq`` increasing), the
-    last one in a final state; then the server closes (1000). Authenticate with ``?token=``."""
+    last one in a final state; then the server closes (1000). Authenticate with ``?token=`` (4401 / 4403
+    when refused; 4404 for an unknown job)."""
     app = websocket.app
-    principal = await run_in_threadpool(authenticate, app.state.store, token) if token else None
-    if principal is None or principal.role not in READ_ROLES:
-        await websocket.close(code=4401 if principal is None else 4403, reason="invalid or missing token")
-        return
     jobs = RiskJobStore(app.state.store)
-    repo = _repo(app.state.settings)
     job = await run_in_threadpool(jobs.get, job_id)
     if job is None:
-        await websocket.close(code=4404, reason=f"no risk-map job with id '{job_id}'")
-        return
-    await websocket.accept()
-
-    async def sender() -> None:
-        current = await run_in_threadpool(_resource, job, repo)
-        await websocket.send_json({"type": "snapshot", "job": current})
-        seq, last_ping = current["seq"], time.monotonic()
-        terminal = job.terminal
-        while not terminal:
-            await asyncio.sleep(0.1)
-            events = await run_in_threadpool(jobs.events_since, job_id, seq)
-            for ev in events:
-                seq = ev["seq"]
-                if ev["state"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
-                    terminal = True
-                    j = await run_in_threadpool(jobs.get, job_id)
-                    body = await run_in_threadpool(_resource, j, repo) if j else {}
-                    await websocket.send_json({"type": "progress", "job": {**body, **ev, "id": job_id}})
-                    break
-                await websocket.send_json({"type": "progress", "job": {**ev, "id": job_id}})
-            if not events and time.monotonic() - last_ping > 15:
-                last_ping = time.monotonic()
-                await websocket.send_json({"type": "keepalive", "t_unix_s": time.time()})
-                j = await run_in_threadpool(jobs.get, job_id)
-                if j is not None:
-                    await run_in_threadpool(_revive_if_stale, jobs, app.state.celery, j)
-            elif events:
-                last_ping = time.monotonic()
-        await websocket.close(code=1000)
-
-    await run_until_disconnect(websocket, sender)
+        raise WebSocketException(WS_NOT_FOUND, f"no risk-map job with id '{job_id}'")
+    await serve_stream(websocket, JobStream(jobs, app.state.settings, app.state.celery, job))

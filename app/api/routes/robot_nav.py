@@ -9,67 +9,40 @@ fleet's bus (``app.state.fleet.bus.subscribe``), wired on first use (:func:`nav_
 
 from __future__ import annotations
 
-import asyncio
+import collections
 import math
 import threading
 import time
-from typing import Any, Literal
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from typing import Any
 
-from fastapi import APIRouter, HTTPException, Query, Request, WebSocket, status
-from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, Field
+from fastapi import APIRouter, FastAPI, Request, Response, WebSocket, status
 
-from app.api.auth import READ_ROLES, authenticate
-from app.api.deps import Commander, FleetDep, Reader
-from app.api.streaming import run_until_disconnect
+from app.api.deps import Commander, FleetDep, Reader, StreamReader
+from app.api.errors import ApiError, error_responses
+from app.api.routes.fleet import agent_or_404
+from app.api.schemas import GoalCreate, NavGoalPublic, NavSnapshotPublic, RobotMapPublic
+from app.api.streaming import Deltas, StreamSource, Throttle, serve_stream
 from app.fleet.service import FleetService
 from app.navigator.robots.maps import MapError, RobotMap, load_map, map_png
 from app.navigator.robots.service import NAV_EVENT_KEY
-from app.navigator.robots.settings import RobotNavSettings
 from app.navigator.robots.view import RobotNavView
 from protocol import Event, NavGoal, Pose, RobotControl, RobotPath, RobotScan, robot_key, robot_pattern
 
-router = APIRouter(prefix="/api/v1", tags=["robot navigation"])
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Subscribe to the robot topics when the API starts (not at the first request)."""
+    nav_view(app)
+    yield
+
+
+router = APIRouter(prefix="/api/v1", tags=["robot navigation"], lifespan=_lifespan)
 
 _WIRE_LOCK = threading.Lock()
-
-
-class GoalIn(BaseModel):
-    """A pose goal in the robot's map frame (x right/east, y up/north, metres; theta CCW from +x)."""
-
-    x_m: float = Field(description="goal x, map frame [m]")
-    y_m: float = Field(description="goal y, map frame [m]")
-    theta_rad: float = Field(default=0.0, description="goal heading [rad]")
-    planner: Literal["dynamic", "courier", "from_scratch"] = Field(
-        default="dynamic",
-        description="dynamic (Ch. 7, Alg. 9), courier (RRT* on (9.1), then kept by the dynamic loop), "
-        "from_scratch (Informed-RRT* every loop: the baseline)",
-    )
-
-
-class GoalAccepted(BaseModel):
-    robot_id: str
-    action: str
-    goal: dict[str, float] | None
-    planner: str
-    issued_unix_s: float
-    map_id: str | None
-
-
-def _unprocessable(field: str, reason: str) -> JSONResponse:
-    return JSONResponse(
-        {"detail": [{"loc": ["body", field], "msg": reason, "type": "value_error"}], "field": field,
-         "reason": reason},
-        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
-    )
-
-
-def nav_settings(app: Any) -> RobotNavSettings:
-    s = getattr(app.state, "robot_nav_settings", None)
-    if s is None:
-        s = app.state.robot_nav_settings = RobotNavSettings()
-    return s  # type: ignore[no-any-return]
+_PNG = {200: {"description": "A PNG image", "content": {"image/png": {"schema": {"type": "string",
+                                                                               "format": "binary"}}}}}
 
 
 def nav_view(app: Any) -> RobotNavView:
@@ -94,18 +67,13 @@ def nav_view(app: Any) -> RobotNavView:
         return view
 
 
-def on_startup(app: Any) -> None:
-    """Subscribe to the robot topics when the API starts (not at the first request)."""
-    nav_view(app)
-
-
 def _robot_map(app: Any, fleet: FleetService, view: RobotNavView, robot_id: str) -> RobotMap | None:
     map_id = view.map_id(robot_id)
     if not map_id:
         v = fleet.state.view("robot", robot_id)
         map_id = ((v.telemetry if v is not None else None) or {}).get("map_id") or None
-    maps_dir = nav_settings(app).resolved_maps_dir()
-    if not map_id or maps_dir is None:
+    maps_dir = app.state.settings.robots.resolved_maps_dir()
+    if not map_id:
         return None
     try:
         return load_map(maps_dir, map_id)
@@ -113,152 +81,147 @@ def _robot_map(app: Any, fleet: FleetService, view: RobotNavView, robot_id: str)
         return None
 
 
-def _robot_or_404(fleet: FleetService, robot_id: str) -> Any:
-    v = fleet.state.view("robot", robot_id)
-    if v is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no robot with id '{robot_id}'")
-    return v
-
-
-@router.post("/robots/{robot_id}/goal", status_code=status.HTTP_202_ACCEPTED, response_model=GoalAccepted,
+@router.post("/robots/{robot_id}/goal", status_code=status.HTTP_202_ACCEPTED, response_model=NavGoalPublic,
+             responses=error_responses(401, 403, 404, 409, 422, 503),
              summary="Send a robot to a pose: the navigator plans and streams the path, and keeps it valid")
-def post_goal(robot_id: str, body: GoalIn, request: Request, fleet: FleetDep, _: Commander) -> Any:
-    for name in ("x_m", "y_m", "theta_rad"):  # checked here: FastAPI's own 422 cannot serialise a NaN input
-        if not math.isfinite(getattr(body, name)):
-            return _unprocessable(name, f"must be a finite number, got {getattr(body, name)}")
-    v = _robot_or_404(fleet, robot_id)
+def post_goal(
+    robot_id: str, body: GoalCreate, request: Request, fleet: FleetDep, _: Commander
+) -> NavGoalPublic:
+    v = agent_or_404(fleet, "robot", robot_id)
     if not v.present:
-        raise HTTPException(status.HTTP_409_CONFLICT,
-                            detail=f"'{robot_id}' is disconnected: the goal cannot reach it")
+        raise ApiError(409, "agent_disconnected", f"'{robot_id}' is disconnected: the goal cannot reach it")
     view = nav_view(request.app)
     m = _robot_map(request.app, fleet, view, robot_id)
     if m is not None:
-        cls = m.classify(body.x_m, body.y_m)
-        if cls == "outside":
-            rows, cols = m.shape
-            return _unprocessable("x_m" if not (0 <= m.to_cells(body.x_m, body.y_m)[0] < cols) else "y_m",
-                                  f"goal ({body.x_m:g}, {body.y_m:g}) m lies outside map '{m.map_id}' "
-                                  f"({cols * m.resolution_m:g} x {rows * m.resolution_m:g} m from origin "
-                                  f"({m.origin.x_m:g}, {m.origin.y_m:g}))")
-        if cls != "free":
-            return _unprocessable("x_m", f"goal ({body.x_m:g}, {body.y_m:g}) m lies in an {cls} cell of "
-                                  f"map '{m.map_id}'")
+        _check_goal(m, body.x_m, body.y_m)
     theta = math.remainder(body.theta_rad, 2 * math.pi)
     goal = NavGoal(robot_id=robot_id, action="goal", planner=body.planner, issued_unix_s=time.time(),
                    goal=Pose(x_m=body.x_m, y_m=body.y_m, theta_rad=theta))
     _publish(fleet, goal)
-    return GoalAccepted(robot_id=robot_id, action="goal", goal=goal.goal.model_dump(exclude={"type"})
-                        if goal.goal else None, planner=body.planner, issued_unix_s=goal.issued_unix_s,
-                        map_id=None if m is None else m.map_id)
+    return NavGoalPublic(robot_id=robot_id, action="goal", goal=goal.goal.model_dump(exclude={"type"})
+                         if goal.goal else None, planner=body.planner, issued_unix_s=goal.issued_unix_s,
+                         map_id=None if m is None else m.map_id)
 
 
-@router.post("/robots/{robot_id}/stop", status_code=status.HTTP_202_ACCEPTED, response_model=GoalAccepted,
+def _check_goal(m: RobotMap, x_m: float, y_m: float) -> None:
+    """422 for a goal outside the map or in a cell that is not free."""
+    cls = m.classify(x_m, y_m)
+    if cls == "outside":
+        rows, cols = m.shape
+        field = "x_m" if not (0 <= m.to_cells(x_m, y_m)[0] < cols) else "y_m"
+        raise ApiError(422, "goal_outside_map",
+                       f"goal ({x_m:g}, {y_m:g}) m lies outside map '{m.map_id}' "
+                       f"({cols * m.resolution_m:g} x {rows * m.resolution_m:g} m from origin "
+                       f"({m.origin.x_m:g}, {m.origin.y_m:g}))",
+                       field=field)
+    if cls != "free":
+        raise ApiError(422, f"goal_{cls}", f"goal ({x_m:g}, {y_m:g}) m lies in an {cls} cell of map "
+                       f"'{m.map_id}'", field="x_m")
+
+
+@router.post("/robots/{robot_id}/stop", status_code=status.HTTP_202_ACCEPTED, response_model=NavGoalPublic,
+             responses=error_responses(401, 403, 404, 422, 503),
              summary="Cancel the robot's goal: the navigator sends a cancelled path")
-def post_stop(robot_id: str, fleet: FleetDep, _: Commander) -> Any:
-    _robot_or_404(fleet, robot_id)
+def post_stop(robot_id: str, fleet: FleetDep, _: Commander) -> NavGoalPublic:
+    agent_or_404(fleet, "robot", robot_id)
     goal = NavGoal(robot_id=robot_id, action="stop", issued_unix_s=time.time())
     _publish(fleet, goal)
-    return GoalAccepted(robot_id=robot_id, action="stop", goal=None, planner=goal.planner,
-                        issued_unix_s=goal.issued_unix_s, map_id=None)
+    return NavGoalPublic(robot_id=robot_id, action="stop", goal=None, planner=goal.planner,
+                         issued_unix_s=goal.issued_unix_s, map_id=None)
 
 
 def _publish(fleet: FleetService, goal: NavGoal) -> None:
     if fleet.bus is None or not fleet.bus.is_open:
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, detail="the cloud's Zenoh bus is not open")
+        raise ApiError(503, "bus_unavailable", "the cloud's Zenoh bus is not open")
     fleet.bus.publish(robot_key(goal.robot_id, "nav"), goal)
 
 
-@router.get("/robots/{robot_id}/nav",
+@router.get("/robots/{robot_id}/nav", response_model=NavSnapshotPublic,
+            responses=error_responses(401, 404, 422),
             summary="Latest scan, people, path, controller state and nav events (the WebSocket on the same "
                     "path streams snapshot, then deltas)")
 def get_nav(robot_id: str, request: Request, fleet: FleetDep, _: Reader) -> dict[str, Any]:
-    _robot_or_404(fleet, robot_id)
+    agent_or_404(fleet, "robot", robot_id)
     return {"type": "snapshot", "t_unix_s": time.time(), **nav_view(request.app).snapshot(robot_id)}
 
 
-@router.websocket("/robots/{robot_id}/nav")
-async def nav_stream(websocket: WebSocket, robot_id: str, token: str = Query(default="")) -> None:
-    """Snapshot first, then ``{"type": "delta", "topic": ..., "data": ...}`` with each topic at most every
-    ``CLOUDNAV_NAV_WS_MIN_INTERVAL_S`` (latest wins), and every nav event. Authenticate with ``?token=``."""
-    app = websocket.app
-    principal = await run_in_threadpool(authenticate, app.state.store, token) if token else None
-    if principal is None or principal.role not in READ_ROLES:
-        await websocket.close(code=4401 if principal is None else 4403, reason="invalid or missing token")
-        return
-    await websocket.accept()
-    view = nav_view(app)
-    min_interval = nav_settings(app).nav_ws_min_interval_s
-    loop = asyncio.get_running_loop()
-    wake = asyncio.Event()
-    events: list[dict[str, Any]] = []
+class NavStream(StreamSource):
+    """Snapshot, then ``{"type": "delta", "topic": ..., "data": ...}`` with the scan and control topics each
+    at most every ``min_interval_s`` (latest wins), path and goal at once, and every nav event."""
 
-    def on_change(rid: str, topic: str) -> None:
-        if rid != robot_id:
+    THROTTLED = ("scan", "control")
+
+    def __init__(self, view: RobotNavView, robot_id: str, min_interval_s: float) -> None:
+        self.view, self.robot_id = view, robot_id
+        self.throttle = Throttle(min_interval_s)
+        self.sent_versions: dict[str, int] = {}
+        self.events: collections.deque[dict[str, Any]] = collections.deque()  # appended from bus threads
+        self._wake: Callable[[], None] = lambda: None
+
+    def _on_change(self, rid: str, topic: str) -> None:
+        if rid != self.robot_id:
             return
         if topic == "event":
-            _, ev = view.latest(rid, "event")
-            loop.call_soon_threadsafe(lambda: (events.append(ev), wake.set()))
-        else:
-            loop.call_soon_threadsafe(wake.set)
+            _, ev = self.view.latest(rid, "event")
+            if ev is not None:
+                self.events.append(ev)
+        self._wake()
 
-    view.add_listener(on_change)
-    sent_versions: dict[str, int] = {}
-    last_sent: dict[str, float] = {}
+    def subscribe(self, wake: Callable[[], None]) -> None:
+        self._wake = wake
+        self.view.add_listener(self._on_change)
 
-    async def sender() -> None:
-        snap = view.snapshot(robot_id)
+    def unsubscribe(self) -> None:
+        self.view.remove_listener(self._on_change)
+
+    async def snapshot(self) -> dict[str, Any]:
+        snap = self.view.snapshot(self.robot_id)
         for t in ("scan", "control", "path", "goal"):
-            sent_versions[t] = view.latest(robot_id, t)[0]
-        await websocket.send_json({"type": "snapshot", "t_unix_s": time.time(), **snap})
-        while True:
-            try:
-                await asyncio.wait_for(wake.wait(), timeout=15.0)
-            except TimeoutError:
-                await websocket.send_json({"type": "keepalive", "t_unix_s": time.time()})
-                continue
-            wake.clear()
-            while events:
-                await websocket.send_json({"type": "event", "event": events.pop(0)})
-            now = time.monotonic()
-            next_due = None
-            for t in ("path", "goal", "control", "scan"):
-                ver, data = view.latest(robot_id, t)
-                if ver == sent_versions.get(t, 0):
-                    continue
-                wait = last_sent.get(t, -1e9) + min_interval - now
-                if wait > 0 and t in ("scan", "control"):
-                    next_due = wait if next_due is None else min(next_due, wait)
-                    continue
-                sent_versions[t] = ver
-                last_sent[t] = now
-                await websocket.send_json(
-                    {"type": "delta", "topic": t, "t_unix_s": time.time(), "data": data})
-            if next_due is not None:
-                loop.call_later(next_due, wake.set)
+            self.sent_versions[t] = self.view.latest(self.robot_id, t)[0]
+        return {"type": "snapshot", "t_unix_s": time.time(), **snap}
 
-    try:
-        await run_until_disconnect(websocket, sender)
-    finally:
-        view.remove_listener(on_change)
+    async def deltas(self) -> Deltas:
+        out = Deltas()
+        while self.events:
+            out.messages.append({"type": "event", "event": self.events.popleft()})
+        now = time.monotonic()
+        for t in ("path", "goal", "control", "scan"):
+            ver, data = self.view.latest(self.robot_id, t)
+            if ver == self.sent_versions.get(t, 0):
+                continue
+            wait = self.throttle.wait(t, now) if t in self.THROTTLED else 0.0
+            if wait > 0:
+                out.due_in_s = wait if out.due_in_s is None else min(out.due_in_s, wait)
+                continue
+            self.sent_versions[t] = ver
+            self.throttle.sent(t, now)
+            out.messages.append({"type": "delta", "topic": t, "t_unix_s": time.time(), "data": data})
+        return out
+
+
+@router.websocket("/robots/{robot_id}/nav")
+async def nav_stream(websocket: WebSocket, robot_id: str, _: StreamReader) -> None:
+    """Snapshot first, then ``{"type": "delta", "topic": ..., "data": ...}`` with each topic at most every
+    ``CLOUDNAV_NAV_WS_MIN_INTERVAL_S`` (latest wins), and every nav event. Authenticate with ``?token=``
+    (4401 / 4403 close codes when refused)."""
+    app = websocket.app
+    source = NavStream(nav_view(app), robot_id, app.state.settings.robots.nav_ws_min_interval_s)
+    await serve_stream(websocket, source)
 
 
 def _map_or_404(request: Request, map_id: str) -> RobotMap:
-    maps_dir = nav_settings(request.app).resolved_maps_dir()
-    if maps_dir is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail="no maps folder (CLOUDNAV_MAPS_DIR)")
-    try:
-        return load_map(maps_dir, map_id)
-    except MapError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
+    return load_map(request.app.state.settings.robots.resolved_maps_dir(), map_id)  # MapError: 404
 
 
-@router.get("/maps/{map_id:path}/image.png", summary="The robot map as a PNG (row 0 = top = largest y)",
-            response_class=Response)
+@router.get("/maps/{map_id:path}/image.png", response_class=Response,
+            responses={**_PNG, **error_responses(401, 404, 422)},
+            summary="The robot map as a PNG (row 0 = top = largest y)")
 def get_map_image(map_id: str, request: Request, _: Reader) -> Response:
     m = _map_or_404(request, map_id)
     return Response(map_png(m), media_type="image/png", headers={"Cache-Control": "max-age=300"})
 
 
-@router.get("/maps/{map_id:path}", summary="A robot map's metadata (resolution, origin, extent)")
+@router.get("/maps/{map_id:path}", response_model=RobotMapPublic, responses=error_responses(401, 404, 422),
+            summary="A robot map's metadata (resolution, origin, extent)")
 def get_map(map_id: str, request: Request, _: Reader) -> dict[str, Any]:
     return _map_or_404(request, map_id).public()

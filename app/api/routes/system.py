@@ -6,14 +6,14 @@ import time
 from typing import Any
 
 import redis
-from fastapi import APIRouter, HTTPException, Request, Response, status
+from fastapi import APIRouter, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from app.api.auth import issue_token
+from app.api.auth import Role, issue_token
 from app.api.deps import Admin, StoreDep
-from app.api.schemas import TokenCreated, TokenIn, TokenOut
+from app.api.errors import ApiError, error_responses
+from app.api.schemas import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
 
 router = APIRouter(tags=["system"])
 
@@ -33,11 +33,11 @@ def _check(fn: Any) -> dict[str, Any]:
 
 def _health(request: Request) -> dict[str, Any]:
     st = request.app.state
-    timeout = st.settings.health_timeout_s
+    timeout = st.settings.fleet.health_timeout_s
 
     def check_redis() -> dict[str, Any]:
         client = redis.Redis.from_url(
-            st.settings.redis_url, socket_timeout=timeout, socket_connect_timeout=timeout
+            st.settings.redis.url, socket_timeout=timeout, socket_connect_timeout=timeout
         )
         try:
             client.ping()
@@ -70,37 +70,53 @@ def _health(request: Request) -> dict[str, Any]:
     return {"status": "ok" if all(c["ok"] for c in checks.values()) else "degraded", "checks": checks}
 
 
-@router.get("/health", summary="Redis, a Celery worker, the store and Zenoh, each checked with a timeout")
-async def health(request: Request) -> JSONResponse:
+@router.get(
+    "/health",
+    response_model=HealthPublic,
+    responses={503: {"model": HealthPublic, "description": "Degraded: the same report, a check failed"}},
+    summary="Redis, a Celery worker, the store and Zenoh, each checked with a timeout",
+)
+async def health(request: Request, response: Response) -> dict[str, Any]:
     body = await run_in_threadpool(_health, request)
-    return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
+    response.status_code = 200 if body["status"] == "ok" else 503
+    return body
 
 
-@router.get("/metrics", summary="Prometheus metrics", response_class=Response)
+@router.get(
+    "/metrics",
+    response_class=Response,
+    responses={200: {"description": "Prometheus text exposition",
+                     "content": {CONTENT_TYPE_LATEST.split(";")[0]: {"schema": {"type": "string"}}}}},
+    summary="Prometheus metrics",
+)
 def metrics(request: Request) -> Response:
     return Response(generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
 
-@router.post(
-    "/api/v1/tokens", status_code=status.HTTP_201_CREATED, response_model=TokenCreated, tags=["auth"]
-)
-def create_token(body: TokenIn, store: StoreDep, _: Admin) -> TokenCreated:
+_ADMIN = error_responses(401, 403)
+
+
+@router.post("/api/v1/tokens", status_code=status.HTTP_201_CREATED, response_model=TokenCreatedPublic,
+             responses=error_responses(401, 403, 422), tags=["auth"], summary="Create a token (operator)")
+def create_token(body: TokenCreate, store: StoreDep, _: Admin) -> TokenCreatedPublic:
     secret, row = issue_token(store, body.name, body.role)
-    return TokenCreated(token_id=row.token_id, name=row.name, role=row.role, token=secret)
+    return TokenCreatedPublic(token_id=row.token_id, name=row.name, role=Role(row.role), token=secret)
 
 
-@router.get("/api/v1/tokens", response_model=list[TokenOut], tags=["auth"])
-def list_tokens(store: StoreDep, _: Admin) -> list[TokenOut]:
+@router.get("/api/v1/tokens", response_model=list[TokenPublic], responses=_ADMIN, tags=["auth"],
+            summary="Every token, revoked ones too (no secrets)")
+def list_tokens(store: StoreDep, _: Admin) -> list[TokenPublic]:
     return [
-        TokenOut(
-            token_id=t.token_id, name=t.name, role=t.role, created_unix_s=t.created_unix_s, revoked=t.revoked
-        )
+        TokenPublic(token_id=t.token_id, name=t.name, role=Role(t.role), created_unix_s=t.created_unix_s,
+                    revoked=t.revoked)
         for t in store.list_tokens()
     ]
 
 
-@router.delete("/api/v1/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT, tags=["auth"])
+@router.delete("/api/v1/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
+               responses={204: {"description": "Revoked"}, **error_responses(401, 403, 404, 422)},
+               tags=["auth"], summary="Revoke a token: it is refused at once")
 def revoke_token(token_id: str, store: StoreDep, _: Admin) -> Response:
     if not store.revoke_token(token_id):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no token with id '{token_id}'")
+        raise ApiError(404, "token_not_found", f"no token with id '{token_id}'")
     return Response(status_code=status.HTTP_204_NO_CONTENT)

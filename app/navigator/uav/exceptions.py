@@ -37,6 +37,7 @@ class PlanRequestInvalid(PlanningServiceError, ValueError):
     def __init__(self, field: str, message: str, cause: str | None = None) -> None:
         self.field = field
         self.message = message
+        self.reason = message
         if cause is not None:
             self.cause = cause
         super().__init__(f"{field}: {message}")

@@ -38,10 +38,10 @@ def client(tmp_path, store_url):
 def test_401_without_or_with_bad_token(client):
     r = client.get("/api/v1/vehicles")
     assert r.status_code == 401
-    assert "missing bearer token" in r.json()["detail"]
+    assert "missing bearer token" in r.json()["error"]["message"]
     assert r.headers["www-authenticate"] == "Bearer"
     r = client.get("/api/v1/vehicles", headers=auth("cn_wrong"))
-    assert r.status_code == 401 and "invalid" in r.json()["detail"]
+    assert r.status_code == 401 and "invalid" in r.json()["error"]["message"]
 
 
 def test_roles_403_and_token_lifecycle(client):
@@ -51,7 +51,7 @@ def test_roles_403_and_token_lifecycle(client):
     assert client.get("/api/v1/vehicles", headers=auth(viewer)).status_code == 200
     r = client.post("/api/v1/vehicles/u1/commands", json={"name": "arm"}, headers=auth(viewer))
     assert r.status_code == 403
-    assert r.json()["detail"] == "role 'viewer' may not command vehicles: needs operator"
+    assert r.json()["error"]["message"] == "role 'viewer' may not command vehicles: needs operator"
     assert (
         client.post(
             "/api/v1/tokens", json={"name": "x", "role": "operator"}, headers=auth(viewer)
@@ -68,33 +68,31 @@ def test_roles_403_and_token_lifecycle(client):
 
 
 @pytest.mark.parametrize(
-    ("body", "loc", "text"),
+    ("body", "field", "text"),
     [
-        ({"name": "fly"}, ["body", "name"], "Input should be"),
-        ({"name": "takeoff"}, ["body"], "params.altitude_m is required"),
-        (
-            {"name": "takeoff", "params": {"altitude_m": -3}},
-            ["body"],
-            "params.altitude_m must be a number in (0, 500]",
-        ),
-        ({"name": "arm", "timeout_s": 0}, ["body", "timeout_s"], "greater than 0"),
-        ({"name": "arm", "extra": 1}, ["body", "extra"], "Extra inputs"),
+        ({"name": "fly"}, "name", "must be one of"),
+        ({"name": "takeoff"}, "params", "Field required"),
+        ({"name": "takeoff", "params": {"altitude_m": -3}}, "params.altitude_m", "greater than 0"),
+        ({"name": "takeoff", "params": {"altitude_m": 501}}, "params.altitude_m", "less than or equal"),
+        ({"name": "arm", "timeout_s": 0}, "timeout_s", "greater than 0"),
+        ({"name": "arm", "extra": 1}, "extra", "Extra inputs"),
     ],
 )
-def test_422_names_the_field(client, body, loc, text):
+def test_422_names_the_field(client, body, field, text):
     r = client.post("/api/v1/vehicles/u1/commands", json=body, headers=auth())
     assert r.status_code == 422
-    err = r.json()["detail"][0]
-    assert err["loc"] == loc
-    assert text in err["msg"]
+    err = r.json()["error"]
+    assert err["field"] == field
+    assert text in err["reason"]
 
 
 def test_token_validation_and_unknown_vehicle(client):
     r = client.post("/api/v1/tokens", json={"name": "", "role": "pilot"}, headers=auth())
     assert r.status_code == 422
-    assert {tuple(e["loc"]) for e in r.json()["detail"]} == {("body", "name"), ("body", "role")}
+    err = r.json()["error"]
+    assert err["field"] == "name" and "(and 1 more)" in err["message"]  # the first of the two
     r = client.post("/api/v1/vehicles/ghost/commands", json={"name": "arm"}, headers=auth())
-    assert r.status_code == 404 and r.json()["detail"] == "no vehicle with id 'ghost'"
+    assert r.status_code == 404 and r.json()["error"]["message"] == "no vehicle with id 'ghost'"
     assert client.get("/api/v1/robots/ghost", headers=auth()).status_code == 404
 
 
@@ -153,7 +151,7 @@ def test_registry_and_last_state_survive_an_api_restart(tmp_path, store_url):
         assert robot["link"]["state"] == "disconnected"  # until it talks again
         assert robot["present"] is False
         r = c.post("/api/v1/robots/rb-7/commands", json={"name": "stop"}, headers=auth())
-        assert r.status_code == 409 and "disconnected" in r.json()["detail"]
+        assert r.status_code == 409 and r.json()["error"]["code"] == "agent_disconnected"
 
 
 def test_a_new_bootstrap_token_replaces_the_previous_one(tmp_path, store_url):

@@ -13,6 +13,8 @@ from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
 
+STALE_S = 5.0  # settings.riskmap.stale_after_s
+
 
 class FakeCelery:
     """Records what would be sent to the broker (unit test of the re-enqueue logic)."""
@@ -32,8 +34,7 @@ def jobs(tmp_path):
     store.close()
 
 
-def test_running_job_with_a_stale_heartbeat_is_requeued_once(jobs, monkeypatch):
-    monkeypatch.setenv("CLOUDNAV_RISKJOB_STALE_S", "5")
+def test_running_job_with_a_stale_heartbeat_is_requeued_once(jobs):
     jobs.submit("j1", {"x": 1})
     now = time.time()
     jobs.update(
@@ -41,24 +42,23 @@ def test_running_job_with_a_stale_heartbeat_is_requeued_once(jobs, monkeypatch):
         lambda j: advance(j, JobState.RUNNING, now - 10, percent=30, attempt=1, heartbeat_unix_s=now - 10),
     )
     celery = FakeCelery()
-    revived = routes._revive_if_stale(jobs, celery, jobs.get("j1"))
+    revived = routes._revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S)
     assert revived.state is JobState.QUEUED and "stale" in revived.phase
     assert celery.sent == [(routes.TASK_NAME, ["j1"])]
     # a fresh heartbeat: left alone
     jobs.update(
         "j1", lambda j: advance(j, JobState.RUNNING, time.time(), attempt=2, heartbeat_unix_s=time.time())
     )
-    assert routes._revive_if_stale(jobs, celery, jobs.get("j1")).state is JobState.RUNNING
+    assert routes._revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S).state is JobState.RUNNING
     assert len(celery.sent) == 1
 
 
-def test_queued_job_nobody_took_is_sent_again(jobs, monkeypatch):
-    monkeypatch.setenv("CLOUDNAV_RISKJOB_STALE_S", "5")
+def test_queued_job_nobody_took_is_sent_again(jobs):
     jobs.submit("j2", {"x": 2})
     jobs.update("j2", lambda j: replace(j, updated_unix_s=time.time() - 60))
     celery = FakeCelery()
-    assert routes._revive_if_stale(jobs, celery, jobs.get("j2")).state is JobState.QUEUED
+    assert routes._revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S).state is JobState.QUEUED
     assert celery.sent == [(routes.TASK_NAME, ["j2"])]
     # just touched: not sent twice in a row
-    routes._revive_if_stale(jobs, celery, jobs.get("j2"))
+    routes._revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S)
     assert len(celery.sent) == 1

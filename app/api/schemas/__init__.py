@@ -1,0 +1,52 @@
+"""Public schemas of the REST API, one module per resource, in the families of the full-stack FastAPI
+template: ``XCreate`` for a request body, ``XPublic`` for an answer, ``list[XPublic]`` (or an ``XsPublic``
+object) for a list. The error body is :class:`app.api.errors.ErrorPublic`."""
+
+from app.api.schemas.fleet import (
+    AgentPublic,
+    CommandPublic,
+    EventPublic,
+    FleetSnapshotPublic,
+    LinkPublic,
+    RobotCommandCreate,
+    UavCommandCreate,
+)
+from app.api.schemas.plans import (
+    PlanCreate,
+    PlannerPublic,
+    PlanPublic,
+    PlanSummaryPublic,
+    RepairCreate,
+    RepairPublic,
+)
+from app.api.schemas.riskmaps import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
+from app.api.schemas.robots import GoalCreate, NavGoalPublic, NavSnapshotPublic, RobotMapPublic
+from app.api.schemas.system import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
+
+__all__ = [
+    "AgentPublic",
+    "CommandPublic",
+    "EventPublic",
+    "FleetSnapshotPublic",
+    "GoalCreate",
+    "HealthPublic",
+    "LinkPublic",
+    "NavGoalPublic",
+    "NavSnapshotPublic",
+    "PlanCreate",
+    "PlanPublic",
+    "PlanSummaryPublic",
+    "PlannerPublic",
+    "PopulationCreate",
+    "RepairCreate",
+    "RepairPublic",
+    "RiskMapCreate",
+    "RiskMapJobPublic",
+    "RiskMapsPublic",
+    "RobotCommandCreate",
+    "RobotMapPublic",
+    "TokenCreate",
+    "TokenCreatedPublic",
+    "TokenPublic",
+    "UavCommandCreate",
+]
