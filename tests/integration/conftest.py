@@ -1,5 +1,9 @@
 """The real system as processes: Redis, the API (with its Zenoh router), a Celery worker, MAVLink simulators,
-UAS agents, robot agents (one behind a link emulator so the tests can delay or cut its link)."""
+UAS agents, robot agents (one behind a link emulator so the tests can delay or cut its link).
+
+The bus is the real secured one: the router listens on ``tls/`` with mutual TLS and access control, and every
+agent the system starts is enrolled first (:meth:`System.identity`). A test's own Zenoh session plays an
+enrolled agent with :meth:`System.client_config` (or the cloud, with ``cloud=True``)."""
 
 from __future__ import annotations
 
@@ -94,7 +98,7 @@ class System:
         self.api_port = free_port()
         self.zenoh_port = free_port()
         self.base_url = f"http://127.0.0.1:{self.api_port}"
-        self.zenoh = f"tcp/127.0.0.1:{self.zenoh_port}"
+        self.zenoh = f"tls/127.0.0.1:{self.zenoh_port}"
         self.env = {
             **os.environ,
             "CLOUDNAV_DATA_DIR": str(root / "data"),
@@ -112,6 +116,41 @@ class System:
         self.http = httpx.Client(
             base_url=self.base_url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=15.0
         )
+
+    # ---------------------------------------------------------------- agent identity on the bus
+    @property
+    def pki(self):  # type: ignore[no-untyped-def]
+        from app.fleet.pki import Pki
+
+        return Pki(Path(self.env["CLOUDNAV_DATA_DIR"]) / "pki")
+
+    def identity(self, kind: str, agent_id: str) -> Path:
+        """The identity folder of an agent, enrolled on first use (as ``cloudnav agent enroll`` does).
+
+        Enrol before the API starts where you can: an enrolment re-opens a running router."""
+        folder = self.root / "identities" / agent_id
+        if not (folder / "key.pem").exists():
+            _, ident = self.pki.enrol(agent_id, kind)
+            ident.write(folder)
+            if "api" in self.procs and self.procs["api"].alive:
+                time.sleep(0.5)  # the API's watcher re-opens the router with the new rules (~0.2 s)
+        return folder
+
+    def client_config(
+        self, kind: str = "", agent_id: str = "", endpoint: str | None = None, cloud: bool = False
+    ):
+        """A Zenoh client config of the system's router: as the enrolled agent ``kind``/``agent_id``, or as
+        the cloud's own identity (``cloud=True``, what the navigator presents)."""
+        from agents.common import AgentIdentity, zenoh_client_config
+        from app.fleet.acl import cloud_client_config
+
+        ep = endpoint or self.zenoh
+        if cloud:
+            conf = cloud_client_config(ep, self.pki)
+        else:
+            conf = zenoh_client_config(ep, AgentIdentity.from_folder(self.identity(kind, agent_id)))
+        conf.insert_json5("connect/timeout_ms", "5000")  # zenoh.open retries while the router re-opens
+        return conf
 
     def start(self, name: str, *args: str) -> Proc:
         proc = Proc(name, [sys.executable, "-m", "cloudnav", *args], self.env, self.logs)
@@ -159,6 +198,7 @@ class System:
             f"udpin:127.0.0.1:{port}",
             "--cloud",
             self.zenoh,
+            f"--identity={self.identity('uav', vid)}",
             *agent_args,
         )
 
@@ -167,7 +207,7 @@ class System:
         if through_emulator:
             em = LinkEmulator("127.0.0.1", self.zenoh_port).start()
             self.emulators[rid] = em
-            endpoint = f"tcp/127.0.0.1:{em.port}"
+            endpoint = f"tls/127.0.0.1:{em.port}"
         self.start(
             f"agent-{rid}",
             "agent",
@@ -179,6 +219,7 @@ class System:
             "60.1693,24.9400",
             "--cloud",
             endpoint,
+            f"--identity={self.identity('robot', rid)}",
             *agent_args,
         )
 
@@ -225,6 +266,8 @@ def running_system(root: Path, redis_url: str) -> Iterator[System]:
     """The whole system: API, worker, two drones, a robot behind a link emulator; stopped on exit."""
     s = System(root, redis_url)
     try:
+        for kind, aid in [("uav", "uav-1"), ("uav", "uav-2"), ("robot", "robot-1")]:
+            s.identity(kind, aid)  # enrolled before the router opens
         s.start_api()
         s.start_worker()
         s.start_uav("uav-1", 1, "--contingency", "land", "--contingency-timeout", "1.0", speedup=3.0)

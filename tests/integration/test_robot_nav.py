@@ -21,7 +21,6 @@ from shapely.geometry import LineString, Point
 
 from app.navigation.crowd.occupancy import SearchSpace
 from app.navigator.robots.maps import load_map
-from app.navigator.robots.service import zenoh_client_config
 from protocol import (
     LinkReport,
     LinkState,
@@ -49,14 +48,14 @@ MAP_ID = "g4s_office"
 class FakeRobot:
     """Liveliness, telemetry, scans (pose + ranges + people) and the paths it receives."""
 
-    def __init__(self, endpoint: str, robot_id: str, grid, pose: tuple[float, float, float]) -> None:
+    def __init__(self, config: zenoh.Config, robot_id: str, grid, pose: tuple[float, float, float]) -> None:
         self.robot_id = robot_id
         self.grid = grid
         self.pose = pose
         self.people: list[tuple[float, float]] = []
         self.paths: list[tuple[float, RobotPath]] = []
         self.lock = threading.Lock()
-        self.session = zenoh.open(zenoh_client_config(endpoint))
+        self.session = zenoh.open(config)  # an enrolled robot's identity on the system's TLS bus
         self.token = self.session.liveliness().declare_token(alive_key("robot", robot_id))
         self.sub = self.session.declare_subscriber(robot_key(robot_id, "path"), self._on_path)
         self.stop_ev = threading.Event()
@@ -169,7 +168,8 @@ def office(datasets):
 def nav(system, office):
     grid, _space, start, _goal = office
     proc = system.start("navigator", "navigator", "--rate", str(RATE_HZ), "--seed", "3")
-    robot = FakeRobot(system.zenoh, "navtest-1", grid, (start[0], start[1], 0.0))
+    config = system.client_config("robot", "navtest-1")
+    robot = FakeRobot(config, "navtest-1", grid, (start[0], start[1], 0.0))
     try:
         wait_until(
             lambda: (system.agent("robot", "navtest-1") or {}).get("present"), 20, 0.1, "fake robot present"
@@ -211,19 +211,20 @@ def test_goal_validation_codes(system, nav, office):
         content='{"x_m": NaN, "y_m": 1.0}',
         headers={"Content-Type": "application/json"},
     )
-    assert r.status_code == 422 and "x_m" in str(r.json()["detail"][0]["loc"])
+    assert r.status_code == 422 and r.json()["error"]["field"] == "x_m"
     r = send_goal(system, (goal[0], 1e4))
-    assert r.status_code == 422 and r.json()["field"] == "y_m" and "outside map" in r.json()["reason"]
+    err = r.json()["error"]
+    assert r.status_code == 422 and err["field"] == "y_m" and "outside map" in err["reason"]
     occ = np.argwhere(grid.occupied)[0]
     ox = grid.origin.x_m + (occ[1] + 0.5) * grid.resolution_m
     oy = grid.origin.y_m + (occ[0] + 0.5) * grid.resolution_m
     r = send_goal(system, (ox, oy))
-    assert r.status_code == 422 and "occupied" in r.json()["reason"]
+    assert r.status_code == 422 and "occupied" in r.json()["error"]["reason"]
     assert send_goal(system, goal, planner="teleport").status_code == 422
     assert system.http.post("/api/v1/robots/nobody/goal", json={"x_m": 0, "y_m": 0}).status_code == 404
     assert system.http.post("/api/v1/robots/nobody/stop").status_code == 404
     # a robot that was there and left: 409
-    ghost = zenoh.open(zenoh_client_config(system.zenoh))
+    ghost = zenoh.open(system.client_config("robot", "navtest-ghost"))
     tok = ghost.liveliness().declare_token(alive_key("robot", "navtest-ghost"))
     wait_until(
         lambda: (system.agent("robot", "navtest-ghost") or {}).get("present"), 10, 0.1, "ghost present"
@@ -232,7 +233,7 @@ def test_goal_validation_codes(system, nav, office):
     wait_until(lambda: not system.agent("robot", "navtest-ghost")["present"], 10, 0.1, "ghost gone")
     ghost.close()
     r = system.http.post("/api/v1/robots/navtest-ghost/goal", json={"x_m": 0, "y_m": 0})
-    assert r.status_code == 409 and "disconnected" in r.json()["detail"]
+    assert r.status_code == 409 and "disconnected" in r.json()["error"]["message"]
     assert (
         system.http.post(
             "/api/v1/robots/navtest-1/goal",
