@@ -66,14 +66,16 @@ def test_ws_snapshot_then_throttled_deltas(system):
     assert len(set(poses)) > 5, "robot pose did not change in the stream"
 
 
-def test_ws_rejects_bad_token(system):
-    from websockets.exceptions import InvalidStatus
+def test_ws_rejects_bad_token_after_accept(system):
+    """The handshake succeeds, then the server closes with 4401: a browser sees the code, not 1006."""
+    from websockets.exceptions import ConnectionClosed
 
     with (
-        pytest.raises(InvalidStatus),
-        connect(f"ws://127.0.0.1:{system.api_port}/api/v1/fleet?token=cn_bad", open_timeout=5),
+        connect(f"ws://127.0.0.1:{system.api_port}/api/v1/fleet?token=cn_bad", open_timeout=5) as ws,
+        pytest.raises(ConnectionClosed) as closed,
     ):
-        pass
+        ws.recv(timeout=5)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4401
 
 
 def test_drone_commands_reach_the_simulator_and_altitude_follows(system):
@@ -81,7 +83,8 @@ def test_drone_commands_reach_the_simulator_and_altitude_follows(system):
         return system.http.post("/api/v1/vehicles/uav-2/commands", json={"name": name, "params": params})
 
     r = post("takeoff", altitude_m=30)
-    assert r.status_code == 409 and r.json()["result"] == "rejected" and "DENIED" in r.json()["message"]
+    err = r.json()["error"]
+    assert r.status_code == 409 and err["code"] == "command_rejected" and "DENIED" in err["reason"]
     r = post("arm")
     assert r.status_code == 200 and r.json()["result"] == "accepted"
     wait_until(lambda: system.agent("uav", "uav-2")["telemetry"]["armed"], 5, what="armed in telemetry")

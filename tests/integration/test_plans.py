@@ -149,12 +149,12 @@ def test_riskrrtx_plan_and_online_repair(system, maps):
 def test_every_422(system, maps, kw, loc, cause):
     r = system.http.post("/api/v1/plans", json=body(**kw))
     assert r.status_code == 422, r.text
-    d = r.json()["detail"][0]
-    assert d["loc"] == loc and d["msg"]
+    err = r.json()["error"]
+    assert err["field"] == ".".join(loc[1:]) and err["reason"]
     if cause is not None:
-        assert d["type"] == cause
+        assert err["code"] == cause
         if "start" in cause or "goal" in cause:
-            assert loc[-1] in d["msg"]  # says which
+            assert loc[-1] in err["reason"]  # says which
 
 
 def test_repair_422_and_404(system, maps, planned):
@@ -167,7 +167,7 @@ def test_repair_422_and_404(system, maps, planned):
     ]
     for b, cause in cases:
         r = system.http.post(url, json=b)
-        assert r.status_code == 422 and r.json()["detail"][0]["type"] == cause, (cause, r.text)
+        assert r.status_code == 422 and r.json()["error"]["code"] == cause, (cause, r.text)
     assert system.http.get("/api/v1/plans/0123456789abcdef").status_code == 404
     assert system.http.post("/api/v1/plans/0123456789abcdef/repair",
                             json={"map_version": "plantest-v2", "position": ll(30, 5)}).status_code == 404
@@ -237,7 +237,7 @@ def test_a_plan_without_repair_state_is_refused_with_409(system, maps):
     assert plan["result"] is not None and plan["result"]["repairable"] is False
     r = system.http.post(f"/api/v1/plans/{plan['id']}/repair",
                          json={"map_version": "plantest-v2", "position": ll(30, 5)})
-    assert r.status_code == 409 and "rrtstar_ompl" in r.json()["detail"]
+    assert r.status_code == 409 and "rrtstar_ompl" in r.json()["error"]["message"]
 
 
 def test_worker_killed_mid_plan_is_redelivered_and_finishes(system, maps):

@@ -285,9 +285,9 @@ BAD_CASES = [
 def test_bad_requests_get_422_naming_the_field(system, name, body, field):
     r = system.http.post("/api/v1/riskmaps", json=body)
     assert r.status_code == 422, (name, r.status_code, r.text)
-    out = r.json()
-    assert out["field"].startswith(field), (name, out)
-    assert out["reason"] and out["detail"][0]["msg"] == out["reason"]
+    err = r.json()["error"]
+    assert err["field"].startswith(field), (name, err)
+    assert err["reason"] and err["message"] and err["code"]
 
 
 def test_population_update_makes_a_new_version_with_the_differential_map(system, small_job):
@@ -315,8 +315,10 @@ def test_population_update_makes_a_new_version_with_the_differential_map(system,
     bad = system.http.put(
         f"/api/v1/riskmaps/{job['id']}/population", json={"kind": "uniform", "density_ppl_per_m2": -1}
     )
-    assert bad.status_code == 422 and bad.json()["field"] == "population.density_ppl_per_m2"
-    assert system.http.put("/api/v1/riskmaps/nope/population", json={"kind": "uniform"}).status_code == 404
+    assert bad.status_code == 422 and bad.json()["error"]["field"] == "density_ppl_per_m2"  # of the body
+    assert system.http.put("/api/v1/riskmaps/nope/population", json={"kind": "uniform"}).status_code == 422
+    r = system.http.put("/api/v1/riskmaps/nope/population", json={"kind": "uniform", "density_ppl_per_m2": 0})
+    assert r.status_code == 404 and r.json()["error"]["code"] == "riskmap_not_found"
 
 
 def test_roles_viewer_reads_operator_submits(system, small_job):
