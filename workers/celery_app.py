@@ -1,31 +1,106 @@
 """The Celery application (broker, backend: Redis), built from :class:`app.settings.Settings` by a function.
 
-Nothing is built at import. :func:`create_celery` is the app the API sends tasks with;
-:func:`worker_app` is the same app for a worker process, carrying its settings (tasks read
-``self.app.settings``). ``cloudnav worker`` builds the settings and this app and runs the worker in its own
-process; ``celery -A workers.celery_app worker|inspect ...`` (``docker-compose.yml``) finds the module's
-``app``, which the module builds on that first access from the environment (:func:`__getattr__`) — only a
-Celery command asks for it. Prefork workers must keep numpy single-threaded (``OPENBLAS_NUM_THREADS=1``,
-set before numpy is imported: by ``cloudnav worker``, ``cloudnav up`` and :func:`worker_app`).
+Nothing is built at import. :func:`create_celery` is the app the API sends tasks with; :func:`worker_app`
+is the same app for a worker process, carrying its settings (``self.app.settings`` in a bound task) and
+the process's :class:`WorkerResources` (``self.app.resources``). ``cloudnav worker`` builds the settings
+and this app and runs the worker in its own process; ``celery -A workers.celery_app worker|inspect``
+(``docker-compose.yml``) finds the module's ``app``, built from the environment on that first access
+(:func:`__getattr__`) — only a Celery command asks for it. Prefork workers must keep numpy single-threaded
+(``OPENBLAS_NUM_THREADS=1``, set before numpy is imported: by ``cloudnav worker``, ``cloudnav up`` and
+:func:`worker_app`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import logging
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from celery import Celery
 
 from app.settings import Settings
 
-__all__ = ["TASK_MODULES", "CloudNavCelery", "create_celery", "worker_app"]
+if TYPE_CHECKING:
+    from app.navigator.runner import JobRunner
+    from app.store import Store
+
+__all__ = ["MAX_RETRIES", "TASK_MODULES", "CloudNavCelery", "WorkerResources", "create_celery", "retrying",
+           "worker_app"]
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 TASK_MODULES = ["workers.tasks", "workers.riskmap_tasks", "workers.planning_tasks"]
 
 
+#: how often a task retries a delivery it cannot run yet (unknown job, or a live worker has it)
+MAX_RETRIES = 120
+
+
+class WorkerResources:
+    """What a worker process keeps open between tasks: the store and the Redis client the job runner
+    publishes progress with. Opened on first use in the process (after the prefork), closed at its end."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._pid: int | None = None
+        self._store: Store | None = None
+        self._redis: Any = None
+
+    def _open(self) -> None:
+        import os
+
+        import redis
+
+        from app.store import Store
+
+        if self._pid == os.getpid():
+            return
+        self._pid = os.getpid()  # a forked child opens its own (never the parent's connections)
+        self._store = Store(self.settings.resolved_database_url())
+        self._store.create_schema()
+        url = self.settings.redis.url
+        self._redis = redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=3)
+
+    def store(self) -> Store:
+        self._open()
+        assert self._store is not None
+        return self._store
+
+    def runner(self) -> JobRunner:
+        """A job runner on this process's store, publishing on Redis (``job_channel(kind, id)``)."""
+        from app.navigator.jobs import RedisJobPublisher
+        from app.navigator.runner import JobRunner
+        from app.store.jobs import JobStore
+
+        self._open()
+        return JobRunner(JobStore(self.store()), RedisJobPublisher(self._redis))
+
+    def close(self) -> None:
+        if self._store is not None:
+            self._store.close()
+        if self._redis is not None:
+            self._redis.close()
+        self._pid = self._store = self._redis = None
+
+
 class CloudNavCelery(Celery):  # type: ignore[misc]
-    """A Celery app that keeps the settings it was built from (``self.app.settings`` in a bound task)."""
+    """A Celery app that keeps the settings it was built from and, in a worker, the process's resources
+    (``self.app.settings`` / ``self.app.resources`` in a bound task)."""
 
     settings: Settings
+    resources: WorkerResources | None = None
+
+
+def retrying(task: Any, run: Callable[..., T], *args: Any) -> T:
+    """``run(*args)``; a :class:`~app.navigator.runner.RetryLater` becomes a retry after its countdown."""
+    from app.navigator.runner import RetryLater
+
+    try:
+        return run(*args)
+    except RetryLater as exc:
+        log.info("%s%s: %s; retrying in %.0f s", task.name, list(args[:1]), exc, exc.countdown_s)
+        raise task.retry(countdown=exc.countdown_s, max_retries=MAX_RETRIES, exc=exc) from None
 
 
 def create_celery(settings: Settings) -> CloudNavCelery:
@@ -62,8 +137,12 @@ def worker_app(settings: Settings | None = None) -> CloudNavCelery:
     """The app of a worker process: ``settings`` (default: from the environment, now) and the task modules."""
     import os
 
+    from celery.signals import worker_process_shutdown
+
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before the task modules import numpy
     celery = create_celery(settings if settings is not None else Settings())
+    resources = celery.resources = WorkerResources(celery.settings)
+    worker_process_shutdown.connect(lambda **_: resources.close(), weak=False)
     celery.set_default()
     return celery
 

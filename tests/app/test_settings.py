@@ -155,16 +155,19 @@ def test_no_module_reads_the_environment_at_import():
     subprocess.run([sys.executable, "-c", code, *modules], env=env, cwd=ROOT, check=True, timeout=120)
     bad = subprocess.run(
         [sys.executable, "-c", "from app.settings import Settings; Settings()"],
-        env=env, cwd=ROOT, capture_output=True, text=True, timeout=60,
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert bad.returncode != 0 and "ValidationError" in bad.stderr
 
 
 def test_only_the_settings_module_and_the_entry_points_read_the_environment():
     allowed = {"app/settings.py", "cloudnav/cli.py", "workers/celery_app.py"}
-    # not yet moved over by their owners: JobLimits.from_env (callers use settings.riskmap.limits()) and the
-    # risk-map route's stale_after_s() (settings.riskmap.stale_after_s replaces it)
-    allowed |= {"app/navigator/maps/schema.py", "app/api/routes/riskmaps.py"}
+    # JobLimits.from_env: no caller left (they use settings.riskmap.limits()); its owner removes it
+    allowed.add("app/navigator/maps/schema.py")
     pattern = re.compile(r"os\.environ|os\.getenv|getenv\(")
     offenders = []
     for top in ("app", "workers"):

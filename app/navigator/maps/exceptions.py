@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from app.navigator.jobs import InvalidTransition  # the one job state machine's (every kind of job)
+
 __all__ = ["InvalidJobRequest", "InvalidTransition", "RiskJobError"]
 
 
@@ -25,7 +27,3 @@ class InvalidJobRequest(RiskJobError, ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{field}: {reason}")
-
-
-class InvalidTransition(RiskJobError):
-    """A job state change the state machine does not allow (e.g. succeeded -> running)."""

@@ -1,139 +1,100 @@
-"""The risk-map job and its state machine: queued -> running(percent, phase) -> succeeded | failed.
+"""The risk-map job: the Map Manager's part of a job run by :class:`app.navigator.runner.JobRunner`.
 
-Allowed transitions (anything else raises :class:`~app.navigator.maps.exceptions.InvalidTransition`):
-
-* ``queued -> running`` (a worker starts), ``queued -> succeeded`` (the result was already stored),
-  ``queued -> failed``;
-* ``running -> running`` (progress: within one attempt the percent never goes back, and every
-  change bumps ``seq`` so streams deliver changes in order), ``running -> succeeded | failed``,
-  ``running -> queued`` (re-enqueued after its heartbeat went stale);
-* ``failed -> queued`` (the same request submitted again);
-* ``succeeded`` is final.
-
-A redelivered message (worker killed, ``acks_late``) starts a new *attempt*: ``running -> running``
-with ``attempt`` + 1 resets the percent.
+The state machine and the record are the Navigation Manager's one job machine
+(:mod:`app.navigator.jobs`, re-exported here); a risk-map job's id is the content hash of its request, equal
+to the map version id, which is also its result key. :class:`RiskMapWork` validates the stored request,
+builds the map (:func:`app.navigator.maps.build.compute_map`, progress by phase), writes it to the
+repository (atomic, content-addressed) and registers the version.
 """
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass, field, replace
+import time
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
-from app.navigator.maps.exceptions import InvalidTransition
+from app.navigator.jobs import ALLOWED, InvalidTransition, JobKind, JobRecord, JobState, advance
+from app.navigator.maps.repository import RiskMapRepository
+from app.navigator.maps.schema import JobLimits, validate_request
+from app.navigator.runner import JobFailed, JobOutcome, Progress
+from app.settings import Settings
+from app.store import Store
+from app.store.riskmaps import RiskJobStore
 
-__all__ = ["ALLOWED", "JobRecord", "JobState", "advance"]
-
-
-class JobState(enum.StrEnum):
-    QUEUED = "queued"
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-
-
-ALLOWED: dict[JobState, frozenset[JobState]] = {
-    JobState.QUEUED: frozenset({JobState.RUNNING, JobState.SUCCEEDED, JobState.FAILED}),
-    JobState.RUNNING: frozenset({JobState.RUNNING, JobState.SUCCEEDED, JobState.FAILED, JobState.QUEUED}),
-    JobState.FAILED: frozenset({JobState.QUEUED}),
-    JobState.SUCCEEDED: frozenset(),
-}
-
-
-@dataclass(frozen=True)
-class JobRecord:
-    """One risk-map job (its id is the content hash of the request, equal to the map version id)."""
-
-    job_id: str
-    state: JobState
-    request: dict[str, Any]
-    created_unix_s: float
-    updated_unix_s: float
-    percent: float = 0.0
-    phase: str = "queued"
-    seq: int = 0
-    attempt: int = 0
-    heartbeat_unix_s: float | None = None
-    version_id: str | None = None
-    base_version: str | None = None
-    error: dict[str, Any] | None = None
-    summary: dict[str, Any] = field(default_factory=dict)
-    label: str = ""
-
-    @property
-    def terminal(self) -> bool:
-        return self.state in (JobState.SUCCEEDED, JobState.FAILED)
-
-    def public(self) -> dict[str, Any]:
-        """The job resource of the API."""
-        return {
-            "id": self.job_id,
-            "state": self.state.value,
-            "percent": round(self.percent, 2),
-            "phase": self.phase,
-            "seq": self.seq,
-            "attempt": self.attempt,
-            "version_id": self.version_id,
-            "base_version": self.base_version,
-            "label": self.label,
-            "error": self.error,
-            "stats": self.summary or None,
-            "created_unix_s": self.created_unix_s,
-            "updated_unix_s": self.updated_unix_s,
-            "heartbeat_unix_s": self.heartbeat_unix_s,
-            "links": {
-                "self": f"/api/v1/riskmaps/{self.job_id}",
-                "raster": f"/api/v1/riskmaps/{self.job_id}/raster.tif",
-                "preview": f"/api/v1/riskmaps/{self.job_id}/preview.png",
-                "stats": f"/api/v1/riskmaps/{self.job_id}/stats",
-            },
-        }
+__all__ = [
+    "ALLOWED",
+    "InvalidTransition",
+    "JobRecord",
+    "JobState",
+    "RiskMapWork",
+    "advance",
+    "stats_summary",
+]
 
 
-def advance(
-    job: JobRecord,
-    state: JobState,
-    now_unix_s: float,
-    *,
-    percent: float | None = None,
-    phase: str | None = None,
-    attempt: int | None = None,
-    **changes: Any,
-) -> JobRecord:
-    """The job after a transition to ``state`` (see the module docstring for the rules).
+def stats_summary(stats: dict[str, Any]) -> dict[str, Any]:
+    """The compact statistics a job resource carries (the full ones are at ``/stats``)."""
+    return {
+        "forbidden_share": stats.get("forbidden_share"),
+        "elos_per_h": stats.get("elos_per_h"),
+        "bands": {
+            k: {m: v.get(m) for m in ("min", "max", "mean", "share_above_elos")}
+            for k, v in (stats.get("bands") or {}).items()
+        },
+    }
 
-    Examples
-    --------
-    >>> j = JobRecord("k", JobState.QUEUED, {}, 0.0, 0.0)
-    >>> j = advance(j, JobState.RUNNING, 1.0, percent=40, phase="ballistic", attempt=1)
-    >>> advance(j, JobState.RUNNING, 2.0, percent=30, phase="glide").percent   # never goes back
-    40.0
-    >>> advance(advance(j, JobState.SUCCEEDED, 3.0), JobState.RUNNING, 4.0)
-    Traceback (most recent call last):
-    ...
-    app.navigator.maps.exceptions.InvalidTransition: job k: succeeded -> running is not allowed
-    """
-    if state not in ALLOWED[job.state]:
-        raise InvalidTransition(f"job {job.job_id}: {job.state.value} -> {state.value} is not allowed")
-    new_attempt = job.attempt if attempt is None else int(attempt)
-    if new_attempt < job.attempt:
-        raise InvalidTransition(f"job {job.job_id}: attempt {new_attempt} is older than {job.attempt}")
-    pct = job.percent
-    if state is JobState.QUEUED:
-        pct = 0.0
-    elif percent is not None:
-        p = min(100.0, max(0.0, float(percent)))
-        same_attempt = job.state is JobState.RUNNING and new_attempt == job.attempt
-        pct = max(pct, p) if same_attempt else p
-    if state is JobState.SUCCEEDED:
-        pct = 100.0
-    return replace(
-        job,
-        state=state,
-        percent=pct,
-        phase=phase if phase is not None else (state.value if state is not JobState.RUNNING else job.phase),
-        attempt=new_attempt,
-        seq=job.seq + 1,
-        updated_unix_s=now_unix_s,
-        **changes,
-    )
+
+@dataclass
+class RiskMapWork:
+    """Build, store and register the risk map of a job (the :class:`~app.navigator.runner.JobWork` of
+    kind ``riskmap``)."""
+
+    jobs: RiskJobStore
+    repo: RiskMapRepository
+    datasets_dir: Path
+    limits: JobLimits
+    kind: JobKind = JobKind.RISKMAP
+
+    @classmethod
+    def of(cls, store: Store, settings: Settings) -> RiskMapWork:
+        """The work on ``store``, the repository under ``settings.data_dir``, the data sets and limits."""
+        return cls(RiskJobStore(store), RiskMapRepository(settings.data_dir / "riskmaps"),
+                   settings.resolved_datasets_dir(), settings.riskmap.limits())
+
+    def stored(self, job: JobRecord) -> JobOutcome | None:
+        return self._register(job.job_id) if self.repo.exists(job.job_id) else None
+
+    def compute(self, job: JobRecord, progress: Progress) -> JobOutcome:
+        from app.navigator.maps import build
+        from app.navigator.maps.exceptions import InvalidJobRequest
+        from app.riskmap import MapInputError, PhysicsInputError
+
+        try:
+            spec = validate_request(job.request, self.limits, data_dir=self.datasets_dir)
+            previous = self.repo.load(spec.base_version) if spec.base_version else None
+            stored = build.compute_map(spec, self.datasets_dir, progress, previous)
+            progress(96.0, "writing")
+            self.repo.save(stored)
+        except KeyError as exc:
+            raise JobFailed({"field": "base_version", "reason": f"no stored version {exc}"}) from None
+        except (InvalidJobRequest, MapInputError, PhysicsInputError) as exc:
+            raise JobFailed({"field": exc.field, "reason": exc.reason}) from None
+        return self._register(job.job_id)
+
+    def internal_error(self, exc: Exception) -> dict[str, Any]:
+        return {"field": None, "reason": f"{type(exc).__name__}: {exc}"}
+
+    def _register(self, version_id: str) -> JobOutcome:
+        meta = self.repo.load(version_id).meta
+        summary = stats_summary(meta.get("stats") or {})
+        self.jobs.record_version(
+            version_id,
+            version_id,
+            label=str(meta.get("label") or ""),
+            aircraft_id=str((meta.get("aircraft") or {}).get("id", "")),
+            previous_version=meta.get("previous_version"),
+            created_unix_s=float(meta.get("created_unix_s", time.time())),
+            summary=summary,
+        )
+        return JobOutcome(version_id, summary)

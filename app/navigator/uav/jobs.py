@@ -1,4 +1,6 @@
-"""The two jobs of the plan service, shared by the Celery tasks and the CLI: plan and repair.
+"""The two jobs of the plan service, plan and repair: the functions the CLI and the job runner share, and
+the plan service's part of a job run by :class:`app.navigator.runner.JobRunner` (:class:`PlanWork`,
+:class:`RepairWork`; state, progress and heartbeats are the runner's).
 
 Each job is idempotent: its public JSON is written last (atomically) under a deterministic key, and a
 second run with the same ids returns what the first one wrote. Randomised planners take their seed from
@@ -8,10 +10,15 @@ the plan id (or the request), so a redelivered job recomputes the same path.
 from __future__ import annotations
 
 import json
+import logging
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from app.navigation import PlannerRegistry, PlanResult, default_registry
+from app.navigator.jobs import JobKind, JobRecord
+from app.navigator.runner import JobFailed, JobOutcome, Progress
+from app.navigator.uav.exceptions import PlanningServiceError, PlanRequestInvalid
 from app.navigator.uav.files import PlanFiles, check_id
 from app.navigator.uav.maps import MapRepository, open_map_repository
 from app.navigator.uav.qgc import export_plan
@@ -23,8 +30,22 @@ from app.navigator.uav.service import (
     resolve_plan,
     result_public,
 )
+from app.settings import Settings
+from app.store import Store
+from app.store.plans import PlanStore
 
-__all__ = ["OFFLINE_REVISION", "mission_plan_text", "run_plan_job", "run_repair_job"]
+__all__ = [
+    "OFFLINE_REVISION",
+    "PlanWork",
+    "RepairWork",
+    "mission_plan_text",
+    "plan_error",
+    "plan_summary",
+    "run_plan_job",
+    "run_repair_job",
+]
+
+log = logging.getLogger(__name__)
 
 #: state revision of the offline plan (repairs use their repair id)
 OFFLINE_REVISION = "0"
@@ -118,3 +139,104 @@ def run_repair_job(
     }
     files.write_json(rel, public)
     return public
+
+
+# ------------------------------------------------------------------------------ the runner's part
+def plan_error(exc: Exception) -> dict[str, Any]:
+    """A plan's or repair's ``error`` for an exception (the request's field and cause when it names one)."""
+    if isinstance(exc, PlanRequestInvalid):
+        return {"cause": exc.cause, "field": exc.field, "message": exc.message}
+    return {"cause": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
+
+
+def plan_summary(public: dict[str, Any]) -> dict[str, Any]:
+    """The compact result a plan listing shows."""
+    m = public.get("metrics") or {}
+    keys = ("length_m", "flight_time_s", "expected_casualties", "max_risk_per_h", "elos_compliant", "cost",
+            "solve_time_s")
+    return {"status": public.get("status"), **{k: m.get(k) for k in keys}}
+
+
+@dataclass
+class PlanWork:
+    """Plan a job (the :class:`~app.navigator.runner.JobWork` of kind ``plan``): result under
+    ``plans/<plan_id>/result.json``; a repairable plan's state revision becomes :data:`OFFLINE_REVISION`."""
+
+    plans: PlanStore
+    data_dir: Path
+    kind: JobKind = JobKind.PLAN
+
+    @classmethod
+    def of(cls, store: Store, settings: Settings) -> PlanWork:
+        """The work on ``store`` and ``settings.data_dir``."""
+        return cls(PlanStore(store), settings.data_dir)
+
+    def stored(self, job: JobRecord) -> JobOutcome | None:
+        files = PlanFiles(self.data_dir, check_id(job.job_id))
+        if not files.exists("result.json"):
+            return None
+        return self._outcome(job, dict(files.read_json("result.json")))
+
+    def compute(self, job: JobRecord, progress: Progress) -> JobOutcome:
+        progress(10.0, "planning")
+        try:
+            public = run_plan_job(job.job_id, job.request, self.data_dir)
+        except PlanningServiceError as exc:
+            raise JobFailed(plan_error(exc)) from None
+        return self._outcome(job, public)
+
+    def internal_error(self, exc: Exception) -> dict[str, Any]:
+        return plan_error(exc)
+
+    def _outcome(self, job: JobRecord, public: dict[str, Any]) -> JobOutcome:
+        if public.get("repairable"):
+            self.plans.advance_state(job.job_id, None, OFFLINE_REVISION)
+        ok = bool(public.get("ok"))
+        error = None if ok else {"cause": public.get("status"), "message": public.get("message", "")}
+        return JobOutcome(f"plans/{job.job_id}/result.json", plan_summary(public), error)
+
+
+@dataclass
+class RepairWork:
+    """Repair a plan from its kept state (the :class:`~app.navigator.runner.JobWork` of kind ``repair``):
+    result under ``plans/<plan_id>/repairs/<repair_id>.json``; a successful repair moves the plan's state
+    revision to the repair id unless another repair moved it first (then its state is kept as a branch)."""
+
+    plans: PlanStore
+    data_dir: Path
+    kind: JobKind = JobKind.REPAIR
+
+    @classmethod
+    def of(cls, store: Store, settings: Settings) -> RepairWork:
+        """The work on ``store`` and ``settings.data_dir``."""
+        return cls(PlanStore(store), settings.data_dir)
+
+    def _rel(self, job: JobRecord) -> str:
+        return f"repairs/{check_id(job.job_id)}.json"
+
+    def stored(self, job: JobRecord) -> JobOutcome | None:
+        files = PlanFiles(self.data_dir, check_id(str(job.parent_id)))
+        rel = self._rel(job)
+        return self._outcome(job, dict(files.read_json(rel))) if files.exists(rel) else None
+
+    def compute(self, job: JobRecord, progress: Progress) -> JobOutcome:
+        progress(10.0, "repairing")
+        base = str(job.meta.get("base_revision", ""))
+        try:
+            public = run_repair_job(str(job.parent_id), job.job_id, job.request, base, self.data_dir)
+        except PlanningServiceError as exc:
+            raise JobFailed(plan_error(exc)) from None
+        return self._outcome(job, public)
+
+    def internal_error(self, exc: Exception) -> dict[str, Any]:
+        return plan_error(exc)
+
+    def _outcome(self, job: JobRecord, public: dict[str, Any]) -> JobOutcome:
+        plan_id, base = str(job.parent_id), str(job.meta.get("base_revision", ""))
+        rep = public["repaired"]
+        ok = bool(rep.get("ok"))
+        if ok and public.get("state_revision") and not self.plans.advance_state(plan_id, base, job.job_id):
+            log.info("repair %s: plan %s moved on meanwhile; its state is kept as a branch", job.job_id,
+                     plan_id)
+        error = None if ok else {"cause": rep.get("status"), "message": rep.get("message", "")}
+        return JobOutcome(f"plans/{plan_id}/{self._rel(job)}", {}, error)
