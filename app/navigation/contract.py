@@ -1,4 +1,4 @@
-"""The planning contract shared by every CloudNav planner (SPEC §3, CONVENTIONS §3; thesis §4.2).
+"""The planning contract shared by every CloudNav planner (CONVENTIONS §3; thesis §4.2).
 
 Frames and units
 ----------------
@@ -369,7 +369,7 @@ class RiskProfile:
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
-    """What every planner returns (SPEC §3). On failure the path fields are empty and metrics NaN.
+    """What every planner returns. On failure the path fields are empty and metrics NaN.
 
     Attributes
     ----------

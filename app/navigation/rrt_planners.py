@@ -1,6 +1,7 @@
 """Sampling planners of §4.4 behind the planning contract: riskRRT^X, dynamic RRT*, RRT* (OMPL).
 
-This module is the plugin :data:`app.navigation.registry.PLUGIN_MODULES` looks for; it registers
+:class:`SamplingPlanner` runs, by its ``kind`` (the names :func:`app.navigation.registry.default_registry`
+registers them under):
 
 * ``riskrrtx`` — :class:`app.navigation.riskrrtx.RiskRRTX` (Algs. 4-8);
 * ``dynamic_rrtstar`` — :class:`app.navigation.baselines.dynamic_rrtstar.DynamicRRTStar` ([62]);
@@ -27,7 +28,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -56,14 +57,10 @@ from app.navigation.exceptions import (
 from app.navigation.risk_integral import SECONDS_PER_HOUR, GridGeometry
 from app.navigation.riskrrtx import RiskRRTX, RiskRRTXParams, TreePath
 
-if TYPE_CHECKING:
-    from app.navigation.registry import PlannerRegistry
-
 __all__ = [
     "OBJECTIVES",
     "SamplingPlanner",
     "objective_field",
-    "register_planners",
     "replan_online",
 ]
 
@@ -227,39 +224,3 @@ def replan_online(
     except NavigationError as e:
         return failure_result(problem, e, planner=planner, params=prm, solve_time_s=time.perf_counter() - t0)
 
-
-def register_planners(registry: PlannerRegistry) -> None:
-    """Register ``riskrrtx``, ``dynamic_rrtstar`` and ``rrtstar_ompl`` (randomised: they need ``rng``)."""
-    from app.navigation.registry import ParamSpec
-
-    obj = ParamSpec("objective", str, "risk_cost", choices=OBJECTIVES,
-                    doc="field integrated over time (4.16): r_c of §4.3.1 or the risk per hour")
-    rng_ = ParamSpec("max_range_m", float, 30.0, 1e-3, 1e6, doc="planner range δ (Table 4.6: 30 m)")
-    ball = ParamSpec("ball_radius_m", float, 30.0, 1e-3, 1e6, doc="neighbourhood radius r_ball")
-    ns = ParamSpec("n_samples", int, 10000, 1, 10**7, doc="offline samples (Table 4.6: 10,000)")
-
-    def make(kind: str) -> Any:
-        def factory(p: dict[str, ParamValue], rng: np.random.Generator | None) -> SamplingPlanner:
-            if rng is None:  # pragma: no cover - the registry refuses this first
-                raise InvalidParameter("rng", "randomised planner needs rng")
-            return SamplingPlanner(kind, kind, rng, dict(p))
-
-        return factory
-
-    registry.register(
-        "riskrrtx", make("riskrrtx"),
-        (ns, rng_, ball, ParamSpec("epsilon_casualties", float, 0.0, 0.0, 1e6,
-                                   doc="ε of the rewiring cascade, objective units"), obj),
-        randomised=True, doc="riskRRT^X (Algs. 4-8): goal-rooted tree, invalid set, ε-consistent cascade",
-    )
-    registry.register(
-        "dynamic_rrtstar", make("dynamic_rrtstar"),
-        (ns, rng_, ball, ParamSpec("regrow_samples", int, 4000, 0, 10**7, doc="samples after a prune"), obj),
-        randomised=True, doc="dynamic RRT* [62]: prune invalid branches and regrow",
-    )
-    registry.register(
-        "rrtstar_ompl", make("rrtstar_ompl"),
-        (ParamSpec("n_iterations", int, 10000, 1, 10**8, doc="RRT* iterations"), rng_, obj,
-         ParamSpec("isolate", bool, False, doc="solve in a spawn subprocess (seeded, killable)")),
-        randomised=True, doc="RRT* of OMPL 2.0.1 with the risk objective as motionCost",
-    )

@@ -4,7 +4,7 @@ Public surface: the physics (aircraft, descent events, kernels, assessment, merg
 geometry and layers.
 """
 
-# physics (A1)
+# physics: aircraft, descent events, kernels, assessment and merging
 from app.riskmap.aircraft import (
     AIRCRAFT_CATALOGUE,
     TABLE_3_3_EVENT_RATES,
@@ -55,7 +55,6 @@ from app.riskmap.exceptions import (
 from app.riskmap.kernels import ImpactKernel, apply_wind, build_kernel, pdf_by_wind_slices
 
 __all__ = [
-    # physics (A1)
     "AIRCRAFT_CATALOGUE",
     "ELOS_PER_H",
     "EVENTS",
@@ -102,7 +101,7 @@ __all__ = [
     "pdf_by_wind_slices",
     "terminal_velocity_mps",
 ]
-# geometry and layers (A2): append below
+# geometry and layers
 from app.riskmap.exceptions import (
     InvalidGeometryError,
     LayerShapeError,

@@ -12,7 +12,7 @@ class RiskMapError(Exception):
     """Base class of every error raised by ``app.riskmap``."""
 
 
-# geometry and layers (A2)
+# geometry and layers
 class MapInputError(RiskMapError, ValueError):
     """An input of the map (geometry, layer, zone, file content) is invalid.
 
@@ -46,7 +46,7 @@ class LayerShapeError(MapInputError):
     """A layer array does not have the map's shape, or holds values outside its range."""
 
 
-# physics (A1)
+# physics: aircraft, descent, assessment
 class PhysicsInputError(RiskMapError, ValueError):
     """An input of the risk assessment (aircraft, mission, parameters, layers) is invalid.
 

@@ -1,4 +1,4 @@
-"""Grid baselines of Tables 4.2-4.3 and the registration of every grid planner.
+"""Grid baselines of Tables 4.2-4.3 (registered as ``astar`` and ``rastar``).
 
 * **A*** on length: edge cost = Euclidean step (``EdgeWeights(alpha=0, beta=1)``), Euclidean heuristic.
 * **RA*** ([74], Guglieri et al.): length plus the risk cost of each entered cell as an *additive* term,
@@ -11,18 +11,12 @@ Both report the same risk metrics as riskA* (computed on the real risk map).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
-import numpy as np
-
-from app.navigation.contract import ParamValue, PlanningProblem, PlanResult
+from app.navigation.contract import PlanningProblem, PlanResult
 from app.navigation.grid import EdgeWeights
-from app.navigation.riskastar import RISKASTAR, GridPlanner, plan_grid
+from app.navigation.riskastar import plan_grid
 
-if TYPE_CHECKING:
-    from app.navigation.registry import PlannerRegistry
-
-__all__ = ["astar_length", "rastar", "register_planners"]
+__all__ = ["astar_length", "rastar"]
 
 
 def astar_length(
@@ -30,6 +24,7 @@ def astar_length(
 ) -> PlanResult:
     """A* minimising length (risk ignored except forbidden cells).
 
+    >>> import numpy as np
     >>> p = PlanningProblem(np.zeros((3, 3)), 1.0, (0, 0), (2, 2))
     >>> round(astar_length(p).length_m, 6)
     2.828427
@@ -46,6 +41,7 @@ def rastar(
 ) -> PlanResult:
     """RA*: length plus ``w_risk`` times the r_c of each entered cell ([74]).
 
+    >>> import numpy as np
     >>> p = PlanningProblem(np.zeros((3, 3)), 1.0, (0, 0), (2, 2))
     >>> rastar(p).ok
     True
@@ -56,32 +52,3 @@ def rastar(
         params={"w_risk": w_risk, "post_optimisation": post_optimisation},
     )
 
-
-def register_planners(registry: PlannerRegistry) -> None:
-    """Register riskastar, astar and rastar (each with a ``post_optimisation`` flag)."""
-    from app.navigation.registry import ParamSpec
-
-    po = ParamSpec("post_optimisation", bool, True, doc="apply Alg. 2 line-of-sight shortcuts")
-
-    def make_riskastar(p: dict[str, ParamValue], rng: np.random.Generator | None) -> GridPlanner:
-        k = float(p["k"] or 0.0)
-        return GridPlanner("riskastar", RISKASTAR, k, bool(p["post_optimisation"]), dict(p))
-
-    def make_astar(p: dict[str, ParamValue], rng: np.random.Generator | None) -> GridPlanner:
-        return GridPlanner("astar", EdgeWeights(0.0, 1.0, 0.0), 1.0, bool(p["post_optimisation"]), dict(p))
-
-    def make_rastar(p: dict[str, ParamValue], rng: np.random.Generator | None) -> GridPlanner:
-        w = EdgeWeights(0.0, 1.0, float(p["w_risk"] or 0.0))
-        return GridPlanner("rastar", w, 1.0, bool(p["post_optimisation"]), dict(p))
-
-    registry.register(
-        "riskastar", make_riskastar,
-        (ParamSpec("k", float, 0.75, 0.0, 10.0, doc="heuristic weight of (4.3)"), po),
-        doc="riskA* (Alg. 1) on the trapezoidal risk cost (4.7)",
-    )
-    registry.register("astar", make_astar, (po,), doc="A* on length")
-    registry.register(
-        "rastar", make_rastar,
-        (ParamSpec("w_risk", float, 1.0, 0.0, 1e6, doc="weight of the additive risk term"), po),
-        doc="RA* [74]: length + additive risk term",
-    )

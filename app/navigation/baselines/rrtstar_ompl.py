@@ -1,7 +1,7 @@
 """RRT* through OMPL 2.0.1 with the time-integrated risk as the objective (baseline of Table 4.6).
 
 ``ompl.geometric.RRTstar`` plans in a 2-D ``RealVectorStateSpace`` (ENU metres, frame of
-:mod:`app.navigation.risk_integral`). Known traps of the PyPI bindings (SPEC §1) and what is done:
+:mod:`app.navigation.risk_integral`). Known traps of the PyPI bindings and what is done:
 
 * overriding ``StateCostIntegralObjective.stateCost`` is silently ignored, so the objective subclasses
   ``ob.OptimizationObjective`` and overrides ``motionCost`` with the compiled line integral (4.16);

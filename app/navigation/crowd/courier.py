@@ -9,7 +9,7 @@ ROS/OMPL implementation most likely used) it is the line integral of the inverse
 with ``d(s)`` the distance (m) from the point to the nearest obstacle (static map, plus sensed obstacles
 if the space has them), ``r_robot`` the robot radius and ``eps`` = 0.05 m. So a larger ``delta_2`` buys
 clearance, a larger ``delta_1`` a shorter path. ``og.RRTstar`` minimises it through a ``motionCost``
-override (SPEC §1: ``stateCost`` overrides are ignored by the bindings), compiled with numba (sampled
+override (the PyPI bindings ignore ``stateCost`` overrides), compiled with numba (sampled
 every half cell); validity is the exact cell walk of :class:`SearchSpace`.
 
 Same traps as :mod:`.informed` (GIL held in ``solve()``, seed honoured once per process).

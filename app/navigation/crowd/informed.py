@@ -1,11 +1,11 @@
 """Informed-RRT* (Gammell et al. [68], thesis §7.2, (7.1)-(7.3)) through OMPL, on a :class:`SearchSpace`.
 
 Geometric, 2-D ``RealVectorStateSpace`` in map-frame metres, path-length objective (the informed ellipse
-(7.3) needs the length objective: SPEC §1 notes that InformedRRT* gains nothing with a custom one). The
+(7.3) needs the length objective: InformedRRT* gains nothing with a custom one). The
 sampling box is the bounding box of the statically free cells. Validity: a state checker and a motion
 validator that walk the cells exactly (:mod:`.occupancy`), never OMPL's sampled resolution.
 
-Traps of the PyPI bindings (SPEC §1) and what is done here: ``solve()`` holds the GIL (a service runs the
+Traps of the PyPI bindings and what is done here: ``solve()`` holds the GIL (a service runs the
 planner loop in a worker process, not in its event loop); ``ou.RNG.setSeed`` only takes effect once per
 process, so ``seed`` is honoured at the first solve of a process only and runs are otherwise
 randomised by OMPL's own generator (tests judge success over runs); states from ``si.allocState()`` are
@@ -59,7 +59,7 @@ class InformedResult:
 
 
 class _Walk(ob.MotionValidator):  # type: ignore[misc]
-    """Exact motion check by cell walk (SPEC §1: never rely on the sampled resolution)."""
+    """Exact motion check by cell walk (OMPL's sampled resolution steps over thin obstacles)."""
 
     def __init__(self, si: Any, fn: Any) -> None:
         super().__init__(si)

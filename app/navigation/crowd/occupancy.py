@@ -19,8 +19,7 @@ of a statically blocked cell (``r = robot_radius_m``), or within ``r + r_obj + r
 sensed point obstacle of radius ``r_obj`` (0 for scan points, the person radius for people). Hence every
 point of a free cell is farther than ``r`` from every blocked cell centre and farther than
 ``r + r_obj`` from every sensed obstacle. A segment is valid iff every cell it crosses is free (exact
-Amanatides-Woo traversal, not sampling: SPEC §1 warns that OMPL's default resolution crosses thin
-obstacles).
+Amanatides-Woo traversal, not sampling: OMPL's default resolution crosses thin obstacles).
 
 :func:`inflate_reference` and :func:`segment_valid_reference` are the plain implementations kept as test
 oracles.

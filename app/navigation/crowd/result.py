@@ -1,4 +1,4 @@
-"""The planning contract for ground robots: a result in map-frame metres (adapter of SPEC §3's contract).
+"""The planning contract for ground robots: a result in map-frame metres (after the drone contract).
 
 The drone-centric :class:`app.navigation.contract.PlanningProblem` is a risk grid with cells, ELOS and
 cruise speed; a ground robot plans on an occupancy grid in metres with a robot radius. So the planners of

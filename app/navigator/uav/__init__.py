@@ -1,4 +1,4 @@
-"""Risk-aware planning as a service (issue 4, service side): request validation against a stored risk map,
+"""Risk-aware planning as a service: request validation against a stored risk map,
 WGS84 <-> cells, the run of a registered planner, the kept repair state (Borderland's GridPathState or the
 riskRRT^X tree) under ``data_dir/plans/<id>``, repairs, public JSON, and QGroundControl ``.plan`` files.
 
@@ -19,7 +19,7 @@ from app.navigator.uav.exceptions import (
     UnknownPlannerName,
 )
 from app.navigator.uav.files import PlanFiles, check_id
-from app.navigator.uav.maps import LocalMapRepository, StoredRiskMap, open_map_repository, read_local_map
+from app.navigator.uav.maps import StoredRiskMap, open_map_repository, read_local_map
 from app.navigator.uav.qgc import MissionItem, export_plan, import_plan, import_wpl
 from app.navigator.uav.requests import LatLon, PlanCreate, RepairCreate
 from app.navigator.uav.service import (
@@ -40,7 +40,6 @@ __all__ = [
     "EndpointOutsideMap",
     "ForbiddenEndpoint",
     "LatLon",
-    "LocalMapRepository",
     "LocalToWgs84",
     "MissionItem",
     "NotRepairable",

@@ -1,29 +1,23 @@
-"""Where the plan service finds risk maps: ``settings.data_dir / "riskmaps"``.
+"""Where the plan service finds risk maps: the Map Manager's repository under ``data_dir / "riskmaps"``.
 
-The risk-map job service owns that folder (``app.navigator.maps.repository.RiskMapRepository``). This module
-codes against its interface only (``load(version_id) -> StoredRiskMap``, ``exists``, ``save``); while that
-package is absent it falls back to :class:`LocalMapRepository`, a minimal repository with the same
-interface (``<root>/<version_id>/total.npy`` + ``geometry.json`` + ``meta.json``), which is also what the
-CLI reads from local files.
+The plan service codes against :class:`MapRepository` (``load(version_id) -> StoredRiskMap``, ``exists``):
+:class:`app.navigator.maps.repository.RiskMapRepository` is the one implementation, and
+:class:`~app.navigator.maps.repository.StoredRiskMap` the one type of a stored map version.
+:func:`read_local_map` reads a ``.npy`` grid and its geometry JSON into that type (the CLI's local files).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import re
-import tempfile
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from app.navigator.maps.repository import RiskMapRepository, StoredRiskMap
 from app.riskmap.geometry import MapGeometry
 
 __all__ = [
-    "LocalMapRepository",
     "MapRepository",
     "StoredRiskMap",
     "elos_of",
@@ -31,68 +25,17 @@ __all__ = [
     "read_local_map",
 ]
 
-_VERSION_RE = re.compile(r"[0-9A-Za-z_.-]{1,80}")
-
-
-@dataclass(frozen=True)
-class StoredRiskMap:
-    """One risk-map version (same fields as ``app.navigator.maps.repository.StoredRiskMap``)."""
-
-    version_id: str
-    geometry: MapGeometry
-    total_per_h: NDArray[np.float64]  # -1 = forbidden
-    bands: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    meta: dict[str, Any] = field(default_factory=dict)
-
 
 class MapRepository(Protocol):
     """What the plan service needs of a risk-map repository."""
 
-    def load(self, version_id: str) -> Any:
-        """The stored map (fields of :class:`StoredRiskMap`); KeyError if absent."""
+    def load(self, version_id: str) -> StoredRiskMap:
+        """The stored map; KeyError if absent."""
         ...
 
     def exists(self, version_id: str) -> bool:
         """True if ``version_id`` is stored."""
         ...
-
-
-class LocalMapRepository:
-    """Fallback repository: ``<root>/<version_id>/{total.npy, geometry.json, meta.json}``."""
-
-    def __init__(self, root: Path) -> None:
-        self.root = Path(root)
-
-    def _dir(self, version_id: str) -> Path:
-        if not _VERSION_RE.fullmatch(version_id) or version_id in (".", ".."):
-            raise KeyError(version_id)
-        return self.root / version_id
-
-    def exists(self, version_id: str) -> bool:
-        try:
-            return (self._dir(version_id) / "total.npy").is_file()
-        except KeyError:
-            return False
-
-    def save(self, stored: Any, files_from: Path | None = None) -> None:
-        d = self._dir(stored.version_id)
-        d.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{stored.version_id}-", dir=d.parent))
-        np.save(tmp / "total.npy", np.asarray(stored.total_per_h, dtype=np.float64))
-        (tmp / "geometry.json").write_text(json.dumps(stored.geometry.to_dict()))
-        (tmp / "meta.json").write_text(json.dumps(dict(stored.meta)))
-        if d.exists():  # same version = same content: keep the first copy
-            for p in tmp.iterdir():
-                p.unlink()
-            tmp.rmdir()
-            return
-        os.replace(tmp, d)
-
-    def load(self, version_id: str) -> StoredRiskMap:
-        d = self._dir(version_id)
-        if not (d / "total.npy").is_file():
-            raise KeyError(version_id)
-        return read_local_map(d / "total.npy", d / "geometry.json", version_id=version_id)
 
 
 def read_local_map(npy_path: Path, geometry_json: Path, *, version_id: str | None = None) -> StoredRiskMap:
@@ -130,22 +73,5 @@ def elos_of(stored: Any, default: float = 1e-6) -> float:
 
 
 def open_map_repository(data_dir: Path) -> MapRepository:
-    """The risk-map repository under ``data_dir / "riskmaps"`` (the job service's, else the fallback)."""
-    root = Path(data_dir) / "riskmaps"
-    try:
-        from app.navigator.maps.repository import RiskMapRepository
-    except ModuleNotFoundError as e:
-        if e.name not in ("app.navigator.maps", "app.navigator.maps.repository"):
-            raise
-        return LocalMapRepository(root)
-    repo: MapRepository = RiskMapRepository(root)
-    return repo
-
-
-def stored_map_class() -> type:
-    """The ``StoredRiskMap`` class the repository of :func:`open_map_repository` saves."""
-    try:
-        from app.navigator.maps.repository import StoredRiskMap as Theirs
-    except ModuleNotFoundError:
-        return StoredRiskMap
-    return Theirs
+    """The risk-map repository under ``data_dir / "riskmaps"``."""
+    return RiskMapRepository(Path(data_dir) / "riskmaps")

@@ -46,8 +46,6 @@ from app.navigator.uav.requests import LatLon, PlanCreate, RepairCreate
 from app.riskmap.geometry import MapGeometry
 
 __all__ = [
-    "GRID_PLANNERS",
-    "TREE_PLANNERS",
     "LocalToWgs84",
     "PlanOutcome",
     "PreparedRepair",
@@ -65,10 +63,6 @@ __all__ = [
     "validate_planner",
 ]
 
-#: planners whose result is repaired with Borderland (their dense cell path is kept)
-GRID_PLANNERS = ("riskastar", "astar", "rastar")
-#: planners whose tree is kept and repaired online without new samples
-TREE_PLANNERS = ("riskrrtx", "dynamic_rrtstar")
 #: how far (cells) the vehicle may be from the kept path for a Borderland repair
 OFF_PATH_TOLERANCE_CELLS = 3.0
 
@@ -195,7 +189,7 @@ def resolve_plan(
 
 @dataclass(frozen=True, eq=False)
 class RepairState:
-    """What a later repair needs, kept between requests (persisted by :mod:`app.navigator.uav.store_files`).
+    """What a later repair needs, kept between requests (persisted by :mod:`app.navigator.uav.files`).
 
     ``kind`` is ``"borderland"`` (``grid`` holds Borderland's :class:`GridPathState`) or ``"tree"``
     (``tree`` holds the riskRRT^X / dynamic RRT* tree). ``problem`` is the problem of the last plan or
@@ -221,19 +215,23 @@ class PlanOutcome:
     state: RepairState | None
 
 
-def _make_state(resolved_planner: str, params: dict[str, ParamValue], problem: PlanningProblem,
-                geometry: MapGeometry, result: PlanResult, seed: int) -> RepairState | None:
+def _make_state(resolved: ResolvedPlan, registry: PlannerRegistry, result: PlanResult) -> RepairState | None:
+    """The state a later repair needs, by the planner's registered repair capability
+    (:attr:`~app.navigation.registry.PlannerInfo.repair`); None if it has none or the plan failed."""
     if not result.ok:
         return None
+    planner, params, problem = resolved.planner, resolved.params, resolved.problem
+    geometry, seed = resolved.geometry, resolved.seed
+    repair = registry.info(planner).repair
     tree = result.extras.get("tree")
-    if resolved_planner in TREE_PLANNERS and tree is not None:
-        return RepairState("tree", resolved_planner, params, problem, geometry, result.waypoints_cells,
+    if repair == "online" and tree is not None:
+        return RepairState("tree", planner, params, problem, geometry, result.waypoints_cells,
                            tree=tree, seed=seed)
-    if resolved_planner in GRID_PLANNERS and result.grid_path is not None and len(result.grid_path):
-        k_param = params.get("k") if resolved_planner == "riskastar" else None
+    if repair == "borderland" and result.grid_path is not None and len(result.grid_path):
+        k_param = params.get("k")  # riskA*'s heuristic weight; A* and RA* have none: Borderland's default
         k = 0.75 if k_param is None else float(k_param)
         gs = GridPathState(problem, risk_cost_grid(problem), np.asarray(result.grid_path), k)
-        return RepairState("borderland", resolved_planner, params, problem, geometry, result.waypoints_cells,
+        return RepairState("borderland", planner, params, problem, geometry, result.waypoints_cells,
                            grid=gs, seed=seed)
     return None
 
@@ -243,8 +241,7 @@ def execute_plan(resolved: ResolvedPlan, registry: PlannerRegistry) -> PlanOutco
     rng = np.random.default_rng(resolved.seed) if resolved.randomised else None
     planner = registry.make(resolved.planner, rng=rng, **resolved.params)
     result = planner.plan(resolved.problem, resolved.deadline_s)
-    state = _make_state(resolved.planner, resolved.params, resolved.problem, resolved.geometry, result,
-                        resolved.seed)
+    state = _make_state(resolved, registry, result)
     return PlanOutcome(result, state)
 
 
@@ -390,7 +387,7 @@ def _floats(a: NDArray[Any] | None) -> list[float | None]:
 def result_public(result: PlanResult, *, altitude_m: float, kind: str,
                   elos_per_h: float, extra: Mapping[str, Any] | None = None,
                   to_wgs84: Any = None) -> dict[str, Any]:
-    """JSON of a result: status, GeoJSON path (lon, lat, altitude), metrics (SPEC §3), risk profile.
+    """JSON of a result: status, GeoJSON path (lon, lat, altitude), metrics, risk profile.
 
     NaN metrics (failed results) become ``null``.
     """

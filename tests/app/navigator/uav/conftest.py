@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.navigator.uav.maps import LocalMapRepository, StoredRiskMap
+from app.navigator.maps.repository import RiskMapRepository, StoredRiskMap
 from app.riskmap.geometry import MapGeometry
 
 GEOMETRY = MapGeometry(rows=60, cols=80, cell_size_m=10.0, anchor_lat_deg=60.1699, anchor_lon_deg=24.9384)
@@ -20,7 +20,7 @@ def base_risk() -> np.ndarray:
 
 @pytest.fixture
 def repo(tmp_path):
-    r = LocalMapRepository(tmp_path / "riskmaps")
+    r = RiskMapRepository(tmp_path / "riskmaps")
     v1 = base_risk()
     r.save(StoredRiskMap("v1", GEOMETRY, v1, {}, {"elos_per_h": 1e-6}))
     v2 = v1.copy()

@@ -3,6 +3,8 @@ repair-state round trip."""
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from pyproj import Geod
@@ -110,7 +112,7 @@ def test_plan_job_matches_riskastar_on_the_same_problem(repo, tmp_path):
     files = PlanFiles(tmp_path, "aa" * 8)
     assert files.exists("mission.plan") and files.has_state("0")
     # idempotent: a second run returns the stored result even if the map is gone
-    (tmp_path / "riskmaps" / "v1" / "total.npy").unlink()
+    shutil.rmtree(tmp_path / "riskmaps" / "v1")
     assert run_plan_job("aa" * 8, req(), tmp_path, repo=repo, registry=REG) == out
 
 
