@@ -36,6 +36,7 @@ from starlette.exceptions import HTTPException, WebSocketException
 from starlette.requests import Request
 from starlette.websockets import WebSocket, WebSocketState
 
+from app.fleet.pki import AgentAlreadyEnrolled, AgentNotEnrolled, AgentRevoked, PkiError
 from app.navigation.exceptions import (
     GoalBlocked,
     InvalidParameter,
@@ -184,6 +185,11 @@ DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]
     RiskMapError: (422, "riskmap_error"),
     # app.navigator.robots (robot maps: unknown id or unreadable files)
     MapError: (404, "robot_map_not_found"),
+    # app.fleet.pki (agent identities)
+    AgentAlreadyEnrolled: (409, "agent_already_enrolled"),
+    AgentRevoked: (409, "agent_revoked"),
+    AgentNotEnrolled: (404, "agent_not_enrolled"),
+    PkiError: (503, "pki_unavailable"),
 }
 
 #: The code of an HTTPException that names none, by status.

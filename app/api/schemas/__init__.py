@@ -2,6 +2,7 @@
 template: ``XCreate`` for a request body, ``XPublic`` for an answer, ``list[XPublic]`` (or an ``XsPublic``
 object) for a list. The error body is :class:`app.api.errors.ErrorPublic`."""
 
+from app.api.schemas.agents import EnrolmentCreate, EnrolmentPublic, IdentityPublic, RevokedPublic
 from app.api.schemas.fleet import (
     AgentPublic,
     CommandPublic,
@@ -26,10 +27,13 @@ from app.api.schemas.system import HealthPublic, TokenCreate, TokenCreatedPublic
 __all__ = [
     "AgentPublic",
     "CommandPublic",
+    "EnrolmentCreate",
+    "EnrolmentPublic",
     "EventPublic",
     "FleetSnapshotPublic",
     "GoalCreate",
     "HealthPublic",
+    "IdentityPublic",
     "LinkPublic",
     "NavGoalPublic",
     "NavSnapshotPublic",
@@ -40,6 +44,7 @@ __all__ = [
     "PopulationCreate",
     "RepairCreate",
     "RepairPublic",
+    "RevokedPublic",
     "RiskMapCreate",
     "RiskMapJobPublic",
     "RiskMapsPublic",

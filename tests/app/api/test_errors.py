@@ -20,6 +20,8 @@ DOMAIN_MODULES = [
     "app.navigation.exceptions",
     "app.riskmap.exceptions",
     "app.navigator.maps.formats.exceptions",
+    "app.navigator.robots.maps",
+    "app.fleet.pki",
 ]
 KEYS = {"code", "field", "reason", "message"}
 
@@ -163,6 +165,11 @@ BAD_BODIES = {
         ({"map_version": "v2", "position": {"lat_deg": 91, "lon_deg": 0}}, "position.lat_deg"),
         ({"map_version": 7, "position": LL}, "map_version"),
     ],
+    ("POST", "/api/v1/agents/{agent_id}/enrol"): [
+        ({"kind": "boat"}, "kind"),
+        ({}, "kind"),
+        ({"kind": "uav", "validity_days": "long"}, "validity_days"),
+    ],
     ("POST", "/api/v1/robots/{robot_id}/goal"): [
         ({"x_m": "a", "y_m": 0}, "x_m"),
         ({"y_m": 0}, "x_m"),
@@ -186,7 +193,7 @@ def test_the_table_covers_every_route_that_takes_a_json_body(app):
     [(m, p, b, f) for (m, p), cases in BAD_BODIES.items() for b, f in cases],
 )
 def test_a_bad_body_gets_the_one_error_shape_naming_the_field(client, method, path, body, field):
-    url = path.format(vehicle_id="u1", robot_id="r1", job_id="j1", plan_id="p1")
+    url = path.format(vehicle_id="u1", robot_id="r1", job_id="j1", plan_id="p1", agent_id="x1")
     r = client.request(method, url, json=body, headers=bearer())
     err = assert_error_shape(r, 422, field=field)
     assert field in err["message"]

@@ -11,7 +11,6 @@ from fastapi.testclient import TestClient
 from agents.common import AgentIdentity, zenoh_client_config
 from app.api.auth import Role, issue_token
 from app.api.main import create_app
-from app.api.routes import agents
 from app.settings import RedisSettings, Settings, ZenohSettings
 from protocol import alive_key
 from tests.app.fleet.conftest import free_port, wait_for
@@ -29,8 +28,6 @@ def client(tmp_path):
         bootstrap_token=OPERATOR,
     )
     app = create_app(settings)
-    if not any(getattr(r, "path", "") == "/api/v1/agents" for r in app.routes):  # until main.py lists it
-        app.include_router(agents.router)
     with TestClient(app, headers={"Authorization": f"Bearer {OPERATOR}"}) as c:
         c.viewer = issue_token(app.state.store, "viewer", Role.VIEWER)[0]
         c.endpoint = settings.zenoh.listen
