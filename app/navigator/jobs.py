@@ -42,6 +42,7 @@ __all__ = [
     "NullJobPublisher",
     "RedisJobPublisher",
     "advance",
+    "announce",
     "job_channel",
     "plan_progress",
 ]
@@ -244,6 +245,13 @@ class JobPublisher(Protocol):
     """Where the job runner announces changes (the port; Redis pub/sub in production)."""
 
     def publish(self, channel: str, payload: Mapping[str, Any]) -> None: ...
+
+
+def announce(publisher: JobPublisher, job: JobRecord) -> None:
+    """Publish ``job`` (after its change is committed) on its channel as its public JSON. The job runner
+    announces every transition it makes; whoever else moves a job (the API re-enqueueing a stale one) can
+    announce it the same way."""
+    publisher.publish(job_channel(job.kind, job.job_id), job.public())
 
 
 class NullJobPublisher:

@@ -37,7 +37,7 @@ from app.navigator.jobs import (
     JobState,
     NullJobPublisher,
     advance,
-    job_channel,
+    announce,
 )
 from app.store.jobs import JobStore
 
@@ -136,7 +136,7 @@ class JobRunner:
 
     def _publish(self, job: JobRecord) -> None:
         try:
-            self.publisher.publish(job_channel(job.kind, job.job_id), job.public())
+            announce(self.publisher, job)
         except Exception:  # a lost announcement must not lose the job: the store has the change
             log.warning("could not publish %s job %s seq %d", job.kind.value, job.job_id, job.seq,
                         exc_info=True)

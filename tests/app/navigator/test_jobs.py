@@ -17,6 +17,7 @@ from app.navigator.jobs import (
     JobState,
     RedisJobPublisher,
     advance,
+    announce,
     job_channel,
 )
 from app.navigator.maps import InvalidTransition as MapsInvalidTransition
@@ -157,3 +158,10 @@ def test_in_memory_and_redis_publishers_send_the_json():
     RedisJobPublisher(client).publish("cloudnav:jobs:plan:p", {"id": "p", "progress": 0.1})
     assert client.sent[0][0] == "cloudnav:jobs:plan:p"
     assert json.loads(client.sent[0][1]) == {"id": "p", "progress": 0.1}
+
+
+def test_announce_publishes_the_public_json_on_the_jobs_channel():
+    pub = InMemoryJobPublisher()
+    job = JobRecord(JobKind.RISKMAP, "v9", R, {}, 1.0, 2.0, seq=4)
+    announce(pub, job)
+    assert pub.messages == [("cloudnav:jobs:riskmap:v9", job.public())]
