@@ -1,5 +1,5 @@
-"""Risk-aware path planning (Ch. 4): the planning contract, riskA*, post-optimisation, Borderland,
-Dubins smoothing, grid baselines and the planner registry. Pure: no I/O, no globals."""
+"""Risk-aware path planning (Ch. 4): the grid frame, the planning contract, riskA*, post-optimisation,
+Borderland, Dubins smoothing, grid baselines and the planner registry. Pure: no I/O, no globals."""
 
 from app.navigation.baselines.grid import astar_length, rastar
 from app.navigation.borderland import (
@@ -15,10 +15,8 @@ from app.navigation.contract import (
     PlanResult,
     RiskNormalisation,
     RiskProfile,
-    cell_to_local_m,
     check_endpoints,
     failure_result,
-    local_m_to_cell,
     polyline_pieces,
     risk_cost_grid,
     success_result,
@@ -35,6 +33,7 @@ from app.navigation.exceptions import (
     StartBlocked,
     UnknownPlanner,
 )
+from app.navigation.frame import FORBIDDEN, GridFrame
 from app.navigation.grid import (
     EdgeWeights,
     grid_search,
@@ -48,11 +47,13 @@ from app.navigation.registry import ParamSpec, PlannerRegistry, default_registry
 from app.navigation.riskastar import riskastar
 
 __all__ = [
+    "FORBIDDEN",
     "BorderlandOutcome",
     "DubinsPath",
     "DubinsSmoothing",
     "EdgeWeights",
     "GoalBlocked",
+    "GridFrame",
     "GridPathState",
     "InvalidParameter",
     "NavigationError",
@@ -72,14 +73,12 @@ __all__ = [
     "UnknownPlanner",
     "astar_length",
     "borderland_repair",
-    "cell_to_local_m",
     "check_endpoints",
     "default_registry",
     "dubins_shortest",
     "failure_result",
     "grid_search",
     "initial_state",
-    "local_m_to_cell",
     "path_cost",
     "path_is_valid",
     "polyline_cost",

@@ -2,14 +2,16 @@
 
 Frames and units
 ----------------
-* Grid: ``risk_per_h[row, col]``, row 0 is the **northern** edge (image / GeoTIFF order), col 0 the
-  western edge. Cell ``(row, col)`` is the square ``[row - 0.5, row + 0.5] x [col - 0.5, col + 0.5]`` in
-  *cell coordinates* (floats, cell centres at integers).
+* The grid of a problem is :attr:`PlanningProblem.frame`, a :class:`~app.navigation.frame.GridFrame`:
+  ``risk_per_h[row, col]``, row 0 is the **northern** edge (image / GeoTIFF order), col 0 the western
+  edge; cell coordinates are floats with cell centres at integers.
 * Local metres: ENU, origin at the **south-west corner of the grid** (outer corner of cell
   ``(n_rows - 1, 0)``): ``x_east_m = (col + 0.5) * cell_size_m``,
   ``y_north_m = (n_rows - row - 0.5) * cell_size_m``.
 * WGS84: not known here. A caller may give ``to_wgs84``: a callable taking an ``(N, 2)`` array of local
-  ENU metres ``[x_east_m, y_north_m]`` and returning ``(N, 2)`` ``[lat_deg, lon_deg]``.
+  ENU metres ``[x_east_m, y_north_m]`` and returning ``(N, 2)`` ``[lat_deg, lon_deg]`` (the plan service
+  gives :meth:`GridFrame.local_xy_to_wgs84 <app.navigation.frame.GridFrame.local_xy_to_wgs84>` of the
+  map's frame).
 * Start and goal are **cells** ``(row, col)``; :meth:`PlanningProblem.from_local_m` builds a problem
   from local metres.
 
@@ -23,7 +25,7 @@ Examples
 --------
 >>> import numpy as np
 >>> p = PlanningProblem(np.zeros((3, 4)), cell_size_m=5.0, start_cell=(2, 0), goal_cell=(0, 3))
->>> cell_to_local_m(np.array([[2.0, 0.0]]), 5.0, 3).tolist()
+>>> p.frame.cells_to_local_xy(np.array([[2.0, 0.0]])).tolist()
 [[2.5, 2.5]]
 >>> float(risk_cost_grid(p).max())
 0.1
@@ -34,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numba as nb
@@ -50,6 +53,7 @@ from app.navigation.exceptions import (
     PlanStatus,
     StartBlocked,
 )
+from app.navigation.frame import GridFrame
 
 __all__ = [
     "ParamValue",
@@ -58,10 +62,8 @@ __all__ = [
     "PlanningProblem",
     "RiskNormalisation",
     "RiskProfile",
-    "cell_to_local_m",
     "check_endpoints",
     "failure_result",
-    "local_m_to_cell",
     "polyline_pieces",
     "risk_cost_grid",
     "success_result",
@@ -70,41 +72,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 ParamValue = float | int | str | bool | None
-
-
-# ---------------------------------------------------------------------------------------------------------
-# coordinates
-# ---------------------------------------------------------------------------------------------------------
-def cell_to_local_m(cells: NDArray[Any], cell_size_m: float, n_rows: int) -> FloatArray:
-    """Cell coordinates ``(row, col)`` (floats allowed) to local ENU metres ``(x_east_m, y_north_m)``.
-
-    Origin at the south-west corner of the grid (module docstring).
-
-    >>> cell_to_local_m(np.zeros((0, 2)), 1.0, 4).shape
-    (0, 2)
-    >>> cell_to_local_m(np.array([[0, 0]]), 2.0, 4).tolist()
-    [[1.0, 7.0]]
-    """
-    c = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-    out = np.empty_like(c)
-    out[:, 0] = (c[:, 1] + 0.5) * cell_size_m
-    out[:, 1] = (n_rows - c[:, 0] - 0.5) * cell_size_m
-    return out
-
-
-def local_m_to_cell(xy_m: NDArray[Any], cell_size_m: float, n_rows: int) -> FloatArray:
-    """Local ENU metres ``(x_east_m, y_north_m)`` to float cell coordinates ``(row, col)``.
-
-    Round to get the cell index: ``np.rint(local_m_to_cell(...)).astype(int)``.
-
-    >>> local_m_to_cell(np.array([[1.0, 7.0]]), 2.0, 4).tolist()
-    [[0.0, 0.0]]
-    """
-    p = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-    out = np.empty_like(p)
-    out[:, 0] = n_rows - p[:, 1] / cell_size_m - 0.5
-    out[:, 1] = p[:, 0] / cell_size_m - 0.5
-    return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -245,6 +212,16 @@ class PlanningProblem:
         """Grid shape ``(n_rows, n_cols)``."""
         return (int(self.risk_per_h.shape[0]), int(self.risk_per_h.shape[1]))
 
+    @cached_property
+    def frame(self) -> GridFrame:
+        """The grid's frame: row 0 north, local ENU origin at the south-west corner (module docstring).
+
+        >>> PlanningProblem(np.zeros((4, 4)), 2.0, (0, 0), (3, 3)).frame.cells_to_local_xy([[0, 0]]).tolist()
+        [[1.0, 7.0]]
+        """
+        n_rows, n_cols = self.shape
+        return GridFrame(n_rows, n_cols, float(self.cell_size_m), "north")
+
     @classmethod
     def from_local_m(
         cls,
@@ -260,16 +237,13 @@ class PlanningProblem:
         >>> p.start_cell, p.goal_cell
         ((0, 0), (3, 3))
         """
-        n_rows = int(np.asarray(risk_per_h).shape[0])
-        rc = np.floor(local_m_to_cell(np.array([start_xy_m, goal_xy_m]), cell_size_m, n_rows) + 0.5)
-        rc = rc.astype(np.int64)
-        return cls(
-            np.asarray(risk_per_h, dtype=np.float64),
-            cell_size_m,
-            (int(rc[0, 0]), int(rc[0, 1])),
-            (int(rc[1, 0]), int(rc[1, 1])),
-            **kwargs,
-        )
+        R = np.asarray(risk_per_h, dtype=np.float64)
+        if R.ndim != 2 or 0 in R.shape:
+            raise InvalidParameter("risk_per_h", f"must be a non-empty 2-D array, got shape {R.shape}")
+        frame = GridFrame(int(R.shape[0]), int(R.shape[1]), float(cell_size_m), "north")
+        xy = np.array([start_xy_m, goal_xy_m], dtype=np.float64)
+        rows, cols = frame.local_to_cell(xy[:, 0], xy[:, 1])
+        return cls(R, cell_size_m, (int(rows[0]), int(cols[0])), (int(rows[1]), int(cols[1])), **kwargs)
 
     def with_risk(self, risk_per_h: NDArray[Any], map_version: str | None = None) -> PlanningProblem:
         """Same problem on a new risk map (for repairs)."""
@@ -490,7 +464,7 @@ def success_result(
         i0, j0 = (round(W[0, 0]), round(W[0, 1])) if len(W) else (0, 0)
         mean_r = max_r = float(problem.risk_per_h[i0, j0]) if len(W) else float("nan")
         mean_rc = float(grid[i0, j0]) if len(W) else float("nan")
-    local = cell_to_local_m(W, problem.cell_size_m, problem.shape[0])
+    local = problem.frame.cells_to_local_xy(W)
     wgs = None if problem.to_wgs84 is None else np.asarray(problem.to_wgs84(local), dtype=np.float64)
     return PlanResult(
         status=PlanStatus.SUCCESS,

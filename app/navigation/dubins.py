@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.navigation.contract import FloatArray, PlanningProblem, local_m_to_cell, risk_cost_grid
+from app.navigation.contract import FloatArray, PlanningProblem, risk_cost_grid
 from app.navigation.exceptions import InvalidParameter
 from app.navigation.grid import polyline_cost
 
@@ -211,7 +211,7 @@ def smooth_path(
     )
     samples = [pieces[0].sample(step)] + [pc.sample(step)[1:] for pc in pieces[1:]]
     poses = np.concatenate(samples)
-    cells = local_m_to_cell(poses[:, :2], problem.cell_size_m, problem.shape[0])
+    cells = problem.frame.local_xy_to_cells(poses[:, :2])
     rc = risk_cost_grid(problem)
     clear = bool(np.isfinite(polyline_cost(rc, cells)))
     return DubinsSmoothing(poses, pieces, float(sum(pc.length_m for pc in pieces)), clear)

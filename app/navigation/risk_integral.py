@@ -28,6 +28,9 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from app.navigation.exceptions import InvalidParameter
+from app.navigation.frame import GridFrame
+
 __all__ = [
     "SECONDS_PER_HOUR",
     "GridGeometry",
@@ -45,19 +48,37 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class GridGeometry:
-    """Placement of a risk grid in the local ENU frame.
+    """The compiled kernels' view of a :class:`~app.navigation.frame.GridFrame` with row 0 at the south
+    and no rotation: the three floats they take (the grid's shape is the array's).
 
     Parameters
     ----------
     origin_x_m, origin_y_m : float
-        ENU coordinates of the outer corner of cell (row 0, col 0).
+        ENU coordinates of the outer corner of cell (row 0, col 0), the grid's south-west corner.
     cell_m : float
         Side of a square cell, metres.
+
+    Examples
+    --------
+    >>> GridGeometry.from_frame(GridFrame(3, 4, 5.0, "south"))
+    GridGeometry(origin_x_m=0.0, origin_y_m=0.0, cell_m=5.0)
+    >>> GridGeometry.from_frame(GridFrame(3, 4, 5.0, "north"))   # degenerate: rows counted from the north
+    Traceback (most recent call last):
+    ...
+    app.navigation.exceptions.InvalidParameter: invalid parameter 'frame': the kernels need row0='south'...
     """
 
     origin_x_m: float
     origin_y_m: float
     cell_m: float
+
+    @classmethod
+    def from_frame(cls, frame: GridFrame) -> GridGeometry:
+        """The kernels' placement of ``frame`` (which must index rows from the south, unrotated)."""
+        if frame.row0 != "south" or frame.yaw_rad != 0.0:
+            raise InvalidParameter("frame", f"the kernels need row0='south' and yaw_rad=0, got "
+                                            f"row0={frame.row0!r}, yaw_rad={frame.yaw_rad!r}")
+        return cls(float(frame.origin_x_m), float(frame.origin_y_m), float(frame.cell_size_m))
 
 
 @njit(cache=True)

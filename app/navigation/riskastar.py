@@ -16,7 +16,6 @@ from app.navigation.contract import (
     ParamValue,
     PlanningProblem,
     PlanResult,
-    cell_to_local_m,
     check_endpoints,
     failure_result,
     risk_cost_grid,
@@ -63,7 +62,7 @@ def plan_grid(
     wps = post_optimise(grid, out.cells) if post_optimisation else simplify_collinear(out.cells)
     extras: dict[str, object] = {"search_cost_cells": out.cost}
     if problem.turn_radius_m is not None:  # §4.3.3: make it flyable, report whether it stays clear
-        sm = smooth_path(problem, cell_to_local_m(wps, problem.cell_size_m, problem.shape[0]))
+        sm = smooth_path(problem, problem.frame.cells_to_local_xy(wps))
         extras.update(dubins=sm, dubins_length_m=sm.length_m, dubins_clear=sm.clear)
     return success_result(
         problem,

@@ -15,8 +15,10 @@ expected casualties). Forbidden cells (r_c = 1) are never crossed. The value is 
 ``result.extras["objective_value"]`` and equals ``result.cost / (v * 3600)`` (risk_cost) or
 ``result.expected_casualties`` (risk_per_h).
 
-Frames. The contract's grid has row 0 at the north; the kernels use row 0 at the south, so the grid
-is flipped once; local ENU metres are the contract's (origin at the south-west corner).
+Frames. The kernels index rows from the south: :func:`objective_field` re-indexes the field from the
+problem's frame (row 0 north) to the same frame with row 0 south (:meth:`GridFrame.rows_to
+<app.navigation.frame.GridFrame.rows_to>`); both share the contract's local ENU metres (origin at the
+south-west corner), in which the kernels take and return points.
 
 The tree of a riskRRT^X or dynamic RRT* plan is returned in ``result.extras["tree"]``; pass it with
 the new problem to :func:`replan_online` for the online phase.
@@ -38,10 +40,8 @@ from app.navigation.contract import (
     ParamValue,
     PlanningProblem,
     PlanResult,
-    cell_to_local_m,
     check_endpoints,
     failure_result,
-    local_m_to_cell,
     risk_cost_grid,
     success_result,
 )
@@ -83,13 +83,13 @@ def objective_field(problem: PlanningProblem, objective: str) -> tuple[FloatArra
         raise InvalidParameter("objective", f"must be one of {OBJECTIVES}, got {objective!r}")
     rc = risk_cost_grid(problem)
     base = rc if objective == "risk_cost" else np.maximum(np.nan_to_num(problem.risk_per_h, nan=0.0), 0.0)
-    f = np.where(rc >= 1.0, np.inf, base)[::-1]
-    return np.ascontiguousarray(f, dtype=np.float64), GridGeometry(0.0, 0.0, float(problem.cell_size_m))
+    kernel = problem.frame.with_row0("south")
+    f = problem.frame.rows_to(kernel, np.where(rc >= 1.0, np.inf, base))
+    return np.ascontiguousarray(f, dtype=np.float64), GridGeometry.from_frame(kernel)
 
 
 def _endpoints_m(problem: PlanningProblem) -> tuple[FloatArray, FloatArray]:
-    e = cell_to_local_m(np.array([problem.start_cell, problem.goal_cell], dtype=np.float64),
-                        problem.cell_size_m, problem.shape[0])
+    e = problem.frame.cells_to_local_xy(np.array([problem.start_cell, problem.goal_cell], dtype=np.float64))
     return e[0], e[1]
 
 
@@ -97,7 +97,7 @@ def _result(
     problem: PlanningProblem, path_xy_m: FloatArray, objective_value: float, *, planner: str,
     params: Mapping[str, ParamValue], t0: float, nodes: int, extras: Mapping[str, Any],
 ) -> PlanResult:
-    cells = local_m_to_cell(path_xy_m, problem.cell_size_m, problem.shape[0])
+    cells = problem.frame.local_xy_to_cells(path_xy_m)
     ex = {"objective": params.get("objective", "risk_cost"), "objective_value": objective_value, **extras}
     return success_result(problem, cells, planner=planner, params=params,
                           solve_time_s=time.perf_counter() - t0, nodes=nodes, extras=ex)
@@ -207,7 +207,7 @@ def replan_online(
         objective = str(prm.get("objective", "risk_cost"))
         grid, _ = objective_field(problem, objective)
         cell = problem.start_cell if position_cell is None else position_cell
-        pos = cell_to_local_m(np.array([cell], dtype=np.float64), problem.cell_size_m, problem.shape[0])[0]
+        pos = problem.frame.cells_to_local_xy(np.array([cell], dtype=np.float64))[0]
         rc = risk_cost_grid(problem)
         if rc[problem.goal_cell] >= 1.0:
             raise GoalBlocked(problem.goal_cell)

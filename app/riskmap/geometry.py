@@ -11,8 +11,13 @@ Conventions
   anchor, computed by PROJ through pyproj). Within 5 km of the anchor its scale error is below
   3e-7, so local distances equal geodesic distances to well under a millimetre per kilometre.
 * Cell indices: **row 0 is the north edge, column 0 the west edge** (the GeoTIFF convention).
-  Cell ``(r, c)`` has its centre at ``east_m = (c + 0.5 - cols/2) * cell_size_m`` and
-  ``north_m = (rows/2 - r - 0.5) * cell_size_m``.
+  Cell ``(r, c)`` has its centre at ``east_m = (c + 0.5) * cell_size_m - width_m / 2`` and
+  ``north_m = height_m / 2 - (r + 0.5) * cell_size_m``.
+
+The conversions between cells, local ENU metres and WGS84 are those of the map's
+:attr:`MapGeometry.frame`, the :class:`~app.navigation.frame.GridFrame` every CloudNav map and planner
+shares (origin at the centre, row 0 north, anchored at the centre); :attr:`MapGeometry.planning_frame`
+is the same grid with the planning contract's origin (the south-west corner).
 
 Everything here is pure array maths (numpy, pyproj, shapely): no file I/O.
 """
@@ -28,11 +33,10 @@ import numpy as np
 import pyproj
 import shapely
 from numpy.typing import ArrayLike, NDArray
-from pyproj.crs import ProjectedCRS
-from pyproj.crs.coordinate_operation import TransverseMercatorConversion
 from pyproj.exceptions import CRSError
 from shapely.geometry.base import BaseGeometry
 
+from app.navigation.frame import GridFrame
 from app.riskmap.exceptions import InvalidGeometryError, MapInputError, MapTooLargeError, UnknownCRSError
 
 __all__ = ["MapGeometry", "parse_crs"]
@@ -224,28 +228,31 @@ class MapGeometry:
         return (-self.width_m / 2, -self.height_m / 2, self.width_m / 2, self.height_m / 2)
 
     @cached_property
+    def frame(self) -> GridFrame:
+        """The map's grid frame: local ENU origin at the map centre, row 0 north, WGS84 anchor.
+
+        >>> MapGeometry(2, 4, 10.0, 45.0, 7.0).frame.origin_x_m
+        -20.0
+        """
+        return GridFrame.centred(int(self.rows), int(self.cols), float(self.cell_size_m),
+                                 float(self.anchor_lat_deg), float(self.anchor_lon_deg))
+
+    @cached_property
+    def planning_frame(self) -> GridFrame:
+        """The same grid in the planning contract's local frame (origin at the south-west corner, the
+        anchor still at the centre): what :class:`app.navigation.contract.PlanningProblem` plans in.
+
+        >>> f = MapGeometry(2, 4, 10.0, 45.0, 7.0).planning_frame
+        >>> [float(v) for v in f.cell_to_local(0, 0)], f.local_xy_to_wgs84([[20.0, 10.0]]).tolist()
+        ([5.0, 15.0], [[45.0, 7.0]])
+        """
+        return self.frame.with_origin_at_corner()
+
+    @property
     def local_crs(self) -> pyproj.CRS:
         """The projected CRS of the local ENU plane (transverse Mercator on the anchor, WGS84)."""
-        conv = TransverseMercatorConversion(
-            latitude_natural_origin=float(self.anchor_lat_deg),
-            longitude_natural_origin=float(self.anchor_lon_deg),
-            false_easting=0.0,
-            false_northing=0.0,
-            scale_factor_natural_origin=1.0,
-        )
-        return ProjectedCRS(
-            conversion=conv,
-            geodetic_crs=pyproj.CRS.from_epsg(4326),
-            name=f"CloudNav local TM {self.anchor_lat_deg:.7f} {self.anchor_lon_deg:.7f}",
-        )
-
-    @cached_property
-    def _to_wgs84(self) -> pyproj.Transformer:
-        return pyproj.Transformer.from_crs(self.local_crs, "EPSG:4326", always_xy=True)
-
-    @cached_property
-    def _from_wgs84(self) -> pyproj.Transformer:
-        return pyproj.Transformer.from_crs("EPSG:4326", self.local_crs, always_xy=True)
+        crs: pyproj.CRS = self.frame.local_crs
+        return crs
 
     def geotransform(self) -> tuple[float, float, float, float, float, float]:
         """Affine transform ``(a, b, c, d, e, f)`` from (col, row) pixel corner to local-CRS metres.
@@ -262,48 +269,35 @@ class MapGeometry:
     # ------------------------------------------------------------------ conversions
     def cell_to_enu(self, row: ArrayLike, col: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Centre of cell(s) ``(row, col)`` in local ENU metres (fractional indices allowed)."""
-        r = np.asarray(row, dtype=np.float64)
-        c = np.asarray(col, dtype=np.float64)
-        east = (c + 0.5 - self.cols / 2.0) * self.cell_size_m
-        north = (self.rows / 2.0 - r - 0.5) * self.cell_size_m
-        return east, north
+        return self.frame.cell_to_local(row, col)
 
     def enu_to_cell_float(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Continuous ``(row, col)`` of ENU points; cell centres are at integer values."""
-        e = np.asarray(east_m, dtype=np.float64)
-        n = np.asarray(north_m, dtype=np.float64)
-        col = e / self.cell_size_m + self.cols / 2.0 - 0.5
-        row = self.rows / 2.0 - n / self.cell_size_m - 0.5
-        return row, col
+        return self.frame.local_to_cell_float(east_m, north_m)
 
     def enu_to_cell(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[IntArray, IntArray]:
         """Index ``(row, col)`` of the cell holding ENU points (may be outside: see ``contains_cell``)."""
-        row, col = self.enu_to_cell_float(east_m, north_m)
-        return np.floor(row + 0.5).astype(np.int64), np.floor(col + 0.5).astype(np.int64)
+        return self.frame.local_to_cell(east_m, north_m)
 
     def contains_cell(self, row: ArrayLike, col: ArrayLike) -> NDArray[np.bool_]:
         """True where ``(row, col)`` is a cell of this map."""
-        r = np.asarray(row)
-        c = np.asarray(col)
-        return np.asarray((r >= 0) & (r < self.rows) & (c >= 0) & (c < self.cols))
+        return self.frame.contains_cell(row, col)
 
     def enu_to_wgs84(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Local ENU metres to WGS84 ``(lat_deg, lon_deg)``."""
-        lon, lat = self._to_wgs84.transform(np.asarray(east_m, float), np.asarray(north_m, float))
-        return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
+        return self.frame.tm_to_wgs84(east_m, north_m)
 
     def wgs84_to_enu(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """WGS84 ``(lat_deg, lon_deg)`` to local ENU metres."""
-        e, n = self._from_wgs84.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
-        return np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64)
+        return self.frame.wgs84_to_tm(lat_deg, lon_deg)
 
     def cell_to_wgs84(self, row: ArrayLike, col: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Centre of cell(s) as WGS84 ``(lat_deg, lon_deg)``."""
-        return self.enu_to_wgs84(*self.cell_to_enu(row, col))
+        return self.frame.cell_to_wgs84(row, col)
 
     def wgs84_to_cell(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[IntArray, IntArray]:
         """Cell ``(row, col)`` holding WGS84 points."""
-        return self.enu_to_cell(*self.wgs84_to_enu(lat_deg, lon_deg))
+        return self.frame.wgs84_to_cell(lat_deg, lon_deg)
 
     def to_crs(self, east_m: ArrayLike, north_m: ArrayLike, crs: Any) -> tuple[FloatArray, FloatArray]:
         """Local ENU metres to ``(x, y)`` of a CRS (axis order x=east/lon, y=north/lat).
@@ -323,9 +317,13 @@ class MapGeometry:
     def geometry_to_enu(self, geom: Any, crs: Any = "EPSG:4326") -> Any:
         """Reproject shapely geometry (or an array of them) from ``crs`` (x=lon/east) to local ENU."""
         if isinstance(crs, str) and crs.upper() in ("EPSG:4326", "OGC:CRS84"):
-            t = self._from_wgs84
-        else:
-            t = pyproj.Transformer.from_crs(parse_crs(crs), self.local_crs, always_xy=True)
+            frame = self.frame
+
+            def _lonlat(xy: FloatArray) -> FloatArray:
+                return np.column_stack(frame.wgs84_to_tm(xy[:, 1], xy[:, 0]))
+
+            return shapely.transform(geom, _lonlat)
+        t = pyproj.Transformer.from_crs(parse_crs(crs), self.local_crs, always_xy=True)
 
         def _f(xy: FloatArray) -> FloatArray:
             x, y = t.transform(xy[:, 0], xy[:, 1])

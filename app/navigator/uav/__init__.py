@@ -23,7 +23,6 @@ from app.navigator.uav.maps import StoredRiskMap, open_map_repository, read_loca
 from app.navigator.uav.qgc import MissionItem, export_plan, import_plan, import_wpl
 from app.navigator.uav.requests import LatLon, PlanCreate, RepairCreate
 from app.navigator.uav.service import (
-    LocalToWgs84,
     PlanOutcome,
     RepairOutcome,
     RepairState,
@@ -40,7 +39,6 @@ __all__ = [
     "EndpointOutsideMap",
     "ForbiddenEndpoint",
     "LatLon",
-    "LocalToWgs84",
     "MissionItem",
     "NotRepairable",
     "ParameterOutOfRange",

@@ -30,7 +30,7 @@ import numpy as np
 
 from app.navigation import GridPathState, PlanningProblem, RiskNormalisation
 from app.navigator.uav.exceptions import StateMissing
-from app.navigator.uav.service import LocalToWgs84, RepairState
+from app.navigator.uav.service import RepairState
 from app.riskmap.geometry import MapGeometry
 
 __all__ = ["STATE_FORMAT", "PlanFiles", "check_id"]
@@ -83,7 +83,8 @@ def _problem_from(meta: dict[str, Any], risk: np.ndarray, geometry: MapGeometry)
         cruise_speed_mps=float(meta["cruise_speed_mps"]), turn_radius_m=meta["turn_radius_m"],
         start_heading_rad=meta["start_heading_rad"], goal_heading_rad=meta["goal_heading_rad"],
         elos_per_h=float(meta["elos_per_h"]), map_version=str(meta["map_version"]),
-        normalisation=RiskNormalisation(**meta["normalisation"]), to_wgs84=LocalToWgs84(geometry),
+        normalisation=RiskNormalisation(**meta["normalisation"]),
+        to_wgs84=geometry.planning_frame.local_xy_to_wgs84,
     )
 
 

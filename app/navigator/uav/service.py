@@ -2,9 +2,11 @@
 repair state, repair on a new map version, and turn results into public JSON (GeoJSON path, metrics, risk
 profile). No web framework, no Celery, no database here: adapters (route, task, CLI) call these functions.
 
-Frames: requests are WGS84; the risk map's :class:`~app.riskmap.geometry.MapGeometry` converts them to cells
-(row 0 north). The planning contract's local ENU frame has its origin at the grid's south-west corner, the
-map geometry's at the map centre: :class:`LocalToWgs84` shifts by half the map extent.
+Frames: requests are WGS84; the stored map's :class:`~app.navigation.frame.GridFrame`
+(:attr:`MapGeometry.frame <app.riskmap.geometry.MapGeometry.frame>`) converts them to cells (row 0 north).
+Results go back to WGS84 through the same grid in the planning contract's local frame
+(:attr:`MapGeometry.planning_frame <app.riskmap.geometry.MapGeometry.planning_frame>`, origin at the
+south-west corner), given to the problem as ``to_wgs84``.
 """
 
 from __future__ import annotations
@@ -46,7 +48,6 @@ from app.navigator.uav.requests import LatLon, PlanCreate, RepairCreate
 from app.riskmap.geometry import MapGeometry
 
 __all__ = [
-    "LocalToWgs84",
     "PlanOutcome",
     "PreparedRepair",
     "RepairOutcome",
@@ -77,23 +78,13 @@ def plan_seed(plan_id: str) -> int:
     return int.from_bytes(hashlib.sha256(plan_id.encode()).digest()[:4], "big")
 
 
-@dataclass(frozen=True)
-class LocalToWgs84:
-    """Contract local ENU metres (origin: south-west corner) -> ``(N, 2) [lat_deg, lon_deg]``. Picklable."""
-
-    geometry: MapGeometry
-
-    def __call__(self, xy_m: NDArray[Any]) -> NDArray[np.float64]:
-        xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-        g = self.geometry
-        lat, lon = g.enu_to_wgs84(xy[:, 0] - g.width_m / 2.0, xy[:, 1] - g.height_m / 2.0)
-        return np.column_stack([np.atleast_1d(lat), np.atleast_1d(lon)])
-
-
 def locate_float(geometry: MapGeometry, pos: LatLon) -> tuple[float, float]:
-    """Continuous ``(row, col)`` of a WGS84 position (cell centres at integers)."""
-    e, n = geometry.wgs84_to_enu(pos.lat_deg, pos.lon_deg)
-    r, c = geometry.enu_to_cell_float(e, n)
+    """Continuous ``(row, col)`` of a WGS84 position (cell centres at integers).
+
+    >>> locate_float(MapGeometry(10, 10, 10.0, 45.0, 7.0), LatLon(lat_deg=45.0, lon_deg=7.0))
+    (4.5, 4.5)
+    """
+    r, c = geometry.frame.wgs84_to_cell_float(pos.lat_deg, pos.lon_deg)
     return float(r), float(c)
 
 
@@ -104,9 +95,9 @@ def locate(geometry: MapGeometry, pos: LatLon, which: str) -> tuple[int, int]:
     >>> locate(g, LatLon(lat_deg=45.0, lon_deg=7.0), "start")
     (5, 5)
     """
-    r, c = geometry.wgs84_to_cell(pos.lat_deg, pos.lon_deg)
+    r, c = geometry.frame.wgs84_to_cell(pos.lat_deg, pos.lon_deg)
     cell = (int(r), int(c))
-    if not bool(geometry.contains_cell(*cell)):
+    if not bool(geometry.frame.contains_cell(*cell)):
         raise EndpointOutsideMap(which, pos.lat_deg, pos.lon_deg, cell, geometry.shape)
     return cell
 
@@ -144,7 +135,7 @@ def _problem(stored: Any, start: tuple[int, int], goal: tuple[int, int], *, crui
     return PlanningProblem(
         np.asarray(stored.total_per_h, dtype=np.float64), geo.cell_size_m, start, goal,
         cruise_speed_mps=cruise_speed_mps, turn_radius_m=turn_radius_m, elos_per_h=elos_per_h,
-        map_version=str(stored.version_id), to_wgs84=LocalToWgs84(geo),
+        map_version=str(stored.version_id), to_wgs84=geo.planning_frame.local_xy_to_wgs84,
     )
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.navigation.contract import PlanningProblem, cell_to_local_m, risk_cost_grid
+from app.navigation.contract import PlanningProblem, risk_cost_grid
 from app.navigation.exceptions import (
     GoalBlocked,
     InvalidParameter,
@@ -96,7 +96,7 @@ def check_success(p: PlanningProblem, res: Any, name: str) -> None:
     assert np.allclose(W[0], p.start_cell, atol=0.5) and np.allclose(W[-1], p.goal_cell, atol=0.5)
     rc = risk_cost_grid(p)
     assert np.isfinite(polyline_cost(rc, W))  # never crosses a forbidden cell
-    assert np.allclose(res.waypoints_local_m, cell_to_local_m(W, p.cell_size_m, p.shape[0]))
+    assert np.allclose(res.waypoints_local_m, p.frame.cells_to_local_xy(W))
     assert res.waypoints_wgs84 is not None and res.waypoints_wgs84.shape == W.shape
     straight = np.hypot(*(np.subtract(p.goal_cell, p.start_cell))) * p.cell_size_m
     assert res.length_m >= straight * (1 - 1e-9)

@@ -10,9 +10,7 @@ import pytest
 from app.navigation.contract import (
     PlanningProblem,
     RiskNormalisation,
-    cell_to_local_m,
     check_endpoints,
-    local_m_to_cell,
     polyline_pieces,
     success_result,
 )
@@ -21,15 +19,17 @@ from app.navigation.registry import ParamSpec, PlannerRegistry
 
 
 def test_local_frame_round_trip_and_orientation() -> None:
+    frame = PlanningProblem(np.zeros((50, 40)), 2.5, (0, 0), (0, 0)).frame
+    assert (frame.shape, frame.cell_size_m, frame.row0) == ((50, 40), 2.5, "north")
     rng = np.random.default_rng(0)
     cells = rng.uniform(-0.5, 49.5, (100, 2))
-    xy = cell_to_local_m(cells, 2.5, 50)
-    assert np.allclose(local_m_to_cell(xy, 2.5, 50), cells)
+    xy = frame.cells_to_local_xy(cells)
+    assert np.allclose(frame.local_xy_to_cells(xy), cells)
     # row 0 is north: moving down one row lowers y_north by one cell; col +1 raises x_east
-    a, b, c = cell_to_local_m(np.array([[10, 10], [11, 10], [10, 11]]), 2.5, 50)
+    a, b, c = frame.cells_to_local_xy(np.array([[10, 10], [11, 10], [10, 11]]))
     assert b[1] - a[1] == pytest.approx(-2.5) and c[0] - a[0] == pytest.approx(2.5)
     # the south-west corner of the grid is the origin
-    assert np.allclose(cell_to_local_m(np.array([[49.5, -0.5]]), 2.5, 50), 0.0)
+    assert np.allclose(frame.cells_to_local_xy(np.array([[49.5, -0.5]])), 0.0)
     p = PlanningProblem.from_local_m(np.zeros((50, 40)), 2.5, (0.1, 0.1), (99.9, 124.9))
     assert p.start_cell == (49, 0) and p.goal_cell == (0, 39)
 

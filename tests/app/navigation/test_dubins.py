@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.navigation.contract import PlanningProblem, cell_to_local_m
+from app.navigation.contract import PlanningProblem
 from app.navigation.dubins import WORDS, dubins_shortest, dubins_word, smooth_path
 
 ob = pytest.importorskip("ompl.base")
@@ -70,7 +70,7 @@ def test_smoothing_reports_collisions() -> None:
     risk[3:5, 2:27] = 0.0  # horizontal corridor, 2 cells wide (rows 3-4), centre line y = 26 m
     risk[3:28, 25:27] = 0.0  # vertical corridor, 2 cells wide (cols 25-26), centre line x = 26 m
     p = PlanningProblem(risk, 1.0, (3, 3), (27, 25))
-    wps = cell_to_local_m(np.array([[3.5, 3.0], [3.5, 25.5], [27.0, 25.5]]), 1.0, 30)
+    wps = p.frame.cells_to_local_xy(np.array([[3.5, 3.0], [3.5, 25.5], [27.0, 25.5]]))
     tight = smooth_path(p, wps, radius_m=0.3)
     wide = smooth_path(p, wps, radius_m=6.0)
     assert tight.clear and not wide.clear

@@ -15,7 +15,6 @@ from app.navigator.uav import (
     EndpointOutsideMap,
     ForbiddenEndpoint,
     LatLon,
-    LocalToWgs84,
     ParameterOutOfRange,
     PlanCreate,
     PlanFiles,
@@ -40,16 +39,15 @@ def req(**kw) -> PlanCreate:
     return PlanCreate.model_validate(base)
 
 
-def test_wgs84_cell_round_trip_and_local_frame_agree_with_geodesic_distances():
+def test_wgs84_cell_round_trip_and_local_frame_agree_with_geodesic_distances(repo):
     rng = np.random.default_rng(0)
     rows, cols = rng.integers(0, 60, 50), rng.integers(0, 80, 50)
     for r, c in zip(rows, cols, strict=True):
         assert locate(GEOMETRY, LatLon(**ll(r, c)), "start") == (r, c)
-    # the contract's local frame (origin south-west corner) through LocalToWgs84 == the map's cell centres
-    from app.navigation import cell_to_local_m
-
-    local = cell_to_local_m(np.column_stack([rows, cols]), GEOMETRY.cell_size_m, GEOMETRY.rows)
-    got = LocalToWgs84(GEOMETRY)(local)
+    # the contract's local frame (origin south-west corner) through its WGS84 anchor == the map's cell centres
+    resolved = resolve_plan(req(), repo, REG, seed=1)
+    local = resolved.problem.frame.cells_to_local_xy(np.column_stack([rows, cols]))
+    got = resolved.problem.to_wgs84(local)
     lat, lon = GEOMETRY.cell_to_wgs84(rows, cols)
     assert np.allclose(got[:, 0], lat, atol=1e-10) and np.allclose(got[:, 1], lon, atol=1e-10)
     # distances in the local plane equal geodesic distances (pyproj Geod, WGS84 ellipsoid)
