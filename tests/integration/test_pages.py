@@ -1,6 +1,7 @@
 """The four web pages (dashboard, robots, plans, risk maps) as a person and an attacker see them.
 
-* strings sent by an agent or a user are shown as text (a fake drone over Zenoh sends HTML as its mode);
+* strings sent by an agent or a user are shown as text (a fake, enrolled drone on the bus sends HTML as its
+  mode);
 * each page fits a 390 px phone (no sideways scrolling of the page, the fleet map has a real size);
 * nothing is loaded from outside the server, and the pages keep working under a strict
   Content-Security-Policy (no inline script, no inline handler);
@@ -13,7 +14,6 @@ else to the test's tmp_path.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import threading
@@ -133,21 +133,11 @@ def shots(tmp_path) -> Path:
     return folder
 
 
-def _client_config(endpoint: str):
-    """A Zenoh client of the system's router only, as an agent connects (no auth on the bus)."""
-    import zenoh
-
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    return conf
-
-
 class FakeDrone:
-    """A drone agent that is only a Zenoh client: telemetry (its mode is ``mode``) at 5 Hz, one event."""
+    """A drone agent that is only a Zenoh client (enrolled, as an agent is): telemetry (its mode is ``mode``)
+    at 5 Hz, one event."""
 
-    def __init__(self, endpoint: str, vid: str, mode: str, event_message: str) -> None:
+    def __init__(self, system, vid: str, mode: str, event_message: str) -> None:
         import zenoh
 
         from protocol import (
@@ -161,7 +151,7 @@ class FakeDrone:
             telemetry_key,
         )
 
-        self.session = zenoh.open(_client_config(endpoint))
+        self.session = zenoh.open(system.client_config("uav", vid))
         self.stop_ev = threading.Event()
 
         def telemetry() -> bytes:
@@ -193,10 +183,11 @@ class FakeDrone:
 
 
 class FakeRobot:
-    """A robot that is only a Zenoh client, with what the robots page shows: telemetry, a scan with people on
-    a known map, the controller in a recovery, and a path from 'the cloud' (published here too)."""
+    """A robot that is only a Zenoh client (enrolled), with what the robots page shows: telemetry, a scan with
+    people on a known map, the controller in a recovery; and a path, published here by a session with the
+    cloud's identity (the bus lets only the cloud send paths)."""
 
-    def __init__(self, endpoint: str, rid: str, map_id: str, xy: tuple[float, float]) -> None:
+    def __init__(self, system, rid: str, map_id: str, xy: tuple[float, float]) -> None:
         import math
         import uuid
 
@@ -216,7 +207,8 @@ class FakeRobot:
             telemetry_key,
         )
 
-        self.session = zenoh.open(_client_config(endpoint))
+        self.session = zenoh.open(system.client_config("robot", rid))
+        self.cloud = zenoh.open(system.client_config(cloud=True))
         self.stop_ev = threading.Event()
         x0, y0 = xy
         path = [(x0 + 0.1 * i, y0 + 0.02 * i) for i in range(60)]
@@ -232,7 +224,7 @@ class FakeRobot:
                         robot_id=rid, t_unix_s=now, map_id=map_id, x_m=x0, y_m=y0, theta_rad=0.2, v_mps=0.0,
                         w_radps=0.0, cmd_v_mps=0.0, cmd_w_radps=0.0, mode="recovering", battery_pct=64.0,
                         link=LinkReport(state=LinkState.CONNECTED))))
-                    self.session.put(robot_key(rid, "path"), encode(RobotPath(
+                    self.cloud.put(robot_key(rid, "path"), encode(RobotPath(
                         robot_id=rid, path_id=path_id, seq=k // 5, t_unix_s=now,
                         goal=Pose(x_m=path[-1][0], y_m=path[-1][1], theta_rad=0.0), waypoints_xy_m=path,
                         status="active", planner="dynamic", invalid_ratio=0.12)))
@@ -255,6 +247,7 @@ class FakeRobot:
         self.stop_ev.set()
         self.thread.join(timeout=2)
         self.session.close()
+        self.cloud.close()
 
 
 @pytest.fixture(scope="module")
@@ -266,7 +259,7 @@ def robot(system):
         return
     corners = r.json()["corners_xy_m"]
     xy = (sum(c[0] for c in corners) / len(corners), sum(c[1] for c in corners) / len(corners))
-    bot = FakeRobot(system.zenoh, "pages-bot", "g4s_office", xy)
+    bot = FakeRobot(system, "pages-bot", "g4s_office", xy)
     try:
         wait_until(lambda: (system.agent("robot", "pages-bot") or {}).get("telemetry"), 15, 0.1, "fake robot")
         yield "pages-bot"
@@ -418,7 +411,7 @@ def test_page_fits_the_screen_loads_only_from_the_server_and_runs_under_a_csp(
 @pytest.mark.integration
 @pytest.mark.browser
 def test_html_sent_by_an_agent_or_a_user_is_shown_as_text(system, content, browser, shots):
-    drone = FakeDrone(system.zenoh, "xss-1", XSS, f"message {XSS}")
+    drone = FakeDrone(system, "xss-1", XSS, f"message {XSS}")
     ctx, page, _requests, _console = open_page(browser, system, 1024, 768)
     try:
         wait_until(lambda: (system.agent("uav", "xss-1") or {}).get("telemetry"), 15, 0.1, "the fake drone")
@@ -451,9 +444,8 @@ def test_html_sent_by_an_agent_or_a_user_is_shown_as_text(system, content, brows
 @pytest.mark.integration
 @pytest.mark.browser
 def test_a_refused_token_brings_up_the_token_form(system, content, browser, shots):
-    """The server refuses a bad token before accepting the WebSocket (the page sees 1006, not 4401): the page
-    checks the token over REST and asks for a new one instead of reconnecting for ever; with a good one typed
-    in, it connects."""
+    """A bad token (REST: 401; WebSocket: closed with 4401, or a refused handshake, 1006, which the page
+    checks over REST) brings up the token form instead of endless reconnects; the good token connects."""
     for name in PAGES:
         ctx, page, requests, _console = open_page(browser, system, 390, 844)
         try:

@@ -2,9 +2,9 @@
 //
 // Token: `#token=...` in the URL is read once, kept in sessionStorage and removed from the address bar (the
 // other hash parameters, e.g. #plan= or #version=, stay). It is never written to the console.
-// A 401/403 from the API, a WebSocket closed with 4401/4403/1008, or a WebSocket refused before it opened
-// (1006 without onopen, which is how a browser sees a refusal before accept) whose token the REST API also
-// refuses: the token form is shown instead of retrying with a bad token. No external resources.
+// A 401/403 from the API, a WebSocket closed with 4401/4403, or a WebSocket refused before it opened (1006
+// without onopen, how a browser sees a refused handshake) whose token the REST API also refuses: the token
+// form is shown instead of retrying with a bad token. No external resources.
 
 const KEY = "cloudnav.token";
 
@@ -116,9 +116,11 @@ export async function download(path, name) {
   setTimeout(() => URL.revokeObjectURL(url), 5000);
 }
 
-/** A readable text of an API error body (FastAPI's `detail`: a string or a list of field errors). */
+/** A readable text of an API error body: `{"error": {code, field, reason, message}}` (older: `detail`). */
 export function detail(body) {
   if (!body) return "";
+  const e = body.error;
+  if (e && typeof e === "object") return [e.field, e.message || e.reason || e.code].filter(Boolean).join(": ");
   if (typeof body.detail === "string") return body.detail;
   if (Array.isArray(body.detail)) return body.detail.map((d) => `${(d.loc || []).slice(1).join(".")}: ${d.msg}`).join("; ");
   return JSON.stringify(body);
@@ -128,9 +130,10 @@ export function detail(body) {
 /**
  * Follow the WebSocket stream at `path` (e.g. "/api/v1/fleet"): JSON messages go to `onMessage`,
  * `onState(true|false)` tells whether it is live. It reconnects with backoff (0.5 s doubling to 10 s) until
- * `close()`; a refused token stops it and shows the token form (boot's `start` then opens a new stream).
+ * `close()`; a refused token stops it and shows the token form (boot's `start` then opens a new stream);
+ * 4404 (no such resource) or 1008 (bad parameters) stop it and go to `onEnd(closeEvent)`.
  */
-export function stream(path, { onMessage, onState = () => {} }) {
+export function stream(path, { onMessage, onState = () => {}, onEnd = () => {} }) {
   let ws = null, retry = 0, timer = null, closed = false;
 
   function later() {
@@ -140,7 +143,8 @@ export function stream(path, { onMessage, onState = () => {} }) {
   }
 
   async function checkTokenThenRetry() {
-    // the server refuses a bad token before accepting the WebSocket, so the page sees 1006, never 4401
+    // a WebSocket refused before it opened (1006: a server or proxy that refuses the handshake instead of
+    // accepting and closing with 4401) says nothing of why: ask the REST API whether the token is good
     try {
       await api("/api/v1/fleet");
     } catch (e) {
@@ -162,11 +166,12 @@ export function stream(path, { onMessage, onState = () => {} }) {
     ws.onclose = (ev) => {
       onState(false);
       if (closed) return;
-      if (ev.code === 4401 || ev.code === 4403 || ev.code === 1008) {
+      if (ev.code === 4401 || ev.code === 4403) {
         closed = true;
         refused(ev.code === 4403 ? 403 : 401);
         return;
       }
+      if (ev.code === 4404 || ev.code === 1008) { closed = true; onEnd(ev); return; }   // no such thing, bad request
       if (!opened) checkTokenThenRetry();
       else later();
     };

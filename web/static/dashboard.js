@@ -149,7 +149,7 @@ async function command(name) {
       body: JSON.stringify({ name, params }),
     });
     const body = await r.json();
-    out.textContent = `${name}: ${r.status} ${body.result || ""} ${body.message || (body.detail ? detail(body) : "")}`;
+    out.textContent = `${name}: ${r.status} ${body.result || ""} ${body.error || body.detail ? detail(body) : body.message || ""}`;
   } catch (e) {
     out.textContent = `${name}: ${e.message || e}`;
   }

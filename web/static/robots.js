@@ -195,7 +195,8 @@ function onMessage(msg) {
 function connect() {
   if (st.stream) st.stream.close();
   st.stream = stream(`/api/v1/robots/${encodeURIComponent(st.robot)}/nav`,
-                     { onMessage, onState: (live) => showStreamState($("stream-state"), live) });
+                     { onMessage, onState: (live) => showStreamState($("stream-state"), live),
+                       onEnd: (ev) => banner(`no live view of ${st.robot}: ${ev.reason || `closed (${ev.code})`}`, "warn") });
 }
 let drawPending = false;
 function scheduleDraw() {
