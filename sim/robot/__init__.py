@@ -32,7 +32,6 @@ from sim.robot.maps import (
     grid_from_image,
     grid_from_rectangles,
     load_map,
-    parse_map_yaml,
 )
 from sim.robot.people import (
     PedestrianDataError,
@@ -93,7 +92,6 @@ __all__ = [
     "match_scan",
     "odometry_deltas",
     "parse_eth_ucy",
-    "parse_map_yaml",
     "parse_obsmat",
     "relative",
     "sample_motion_model_odometry",

@@ -1,4 +1,4 @@
-"""Occupancy grids and the ROS map_server (yaml + image) format.
+"""Occupancy grids of the simulated world, read from ROS map_server maps (yaml + image).
 
 Grid convention (read this before indexing)
 -------------------------------------------
@@ -8,19 +8,16 @@ This is the *flipped* image: in a map_server image row 0 is the TOP row, and the
 map-frame pose ``[x_m, y_m, yaw_rad]`` of the **bottom-left corner of the bottom-left pixel**.
 Cell ``(row, col)`` therefore covers, in grid-aligned coordinates,
 ``[col*res, (col+1)*res] x [row*res, (row+1)*res]``, rotated by the origin yaw and shifted by the origin.
+The conversions are those of :attr:`OccupancyGrid.frame`, the grid's
+:class:`~app.navigation.frame.GridFrame` (``row0="south"``).
 
-Value conventions follow map_server (trinary mode): for a pixel of grey value ``v`` (mean of the colour
-channels), occupancy ``p = (255 - v) / 255`` (or ``v / 255`` with ``negate: 1``); occupied if
-``p > occupied_thresh``, free if ``p < free_thresh``, unknown otherwise. ``mode: scale`` and ``raw``
-classify the same way here (only the boolean classes are used by the simulator); ``p`` is kept in
-:attr:`OccupancyGrid.occupancy`.
-
-:func:`parse_map_yaml` and :func:`grid_from_image` are pure; :func:`load_map` does the file I/O.
+The format itself (yaml fields, thresholds, negate, image decoding) is read by the cloud's pure core
+:mod:`app.navigation.rosmap`, the one reader the cloud and the simulator share; :func:`load_map` only
+reads the files.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -29,6 +26,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.navigation.frame import GridFrame
+from app.navigation.rosmap import (
+    MapFormatError,
+    MapMetadata,
+    RosMap,
+    classify_grey,
+    grey_from_pixels,
+    read_map_server,
+)
 from sim.robot.base import Pose2D
 
 __all__ = [
@@ -39,16 +45,11 @@ __all__ = [
     "grid_from_image",
     "grid_from_rectangles",
     "load_map",
-    "parse_map_yaml",
 ]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
-
-
-class MapFormatError(ValueError):
-    """A map yaml or image does not follow the map_server format."""
 
 
 class CellClass:
@@ -58,83 +59,6 @@ class CellClass:
     OCCUPIED = 1
     UNKNOWN = 2
     OUTSIDE = 3
-
-
-@dataclass(frozen=True)
-class MapMetadata:
-    """The fields of a map_server yaml (``origin`` is the bottom-left pixel corner's pose)."""
-
-    image: str
-    resolution_m: float
-    origin: Pose2D
-    negate: bool = False
-    occupied_thresh: float = 0.65
-    free_thresh: float = 0.196
-    mode: str = "trinary"
-
-
-def _parse_scalar(text: str) -> Any:
-    t = text.strip()
-    if len(t) >= 2 and t[0] == t[-1] and t[0] in "'\"":
-        return t[1:-1]
-    if t.startswith("[") and t.endswith("]"):
-        return [_parse_scalar(p) for p in t[1:-1].split(",") if p.strip()]
-    low = t.lower()
-    if low in ("true", "yes", "on"):
-        return True
-    if low in ("false", "no", "off"):
-        return False
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        return float(t)
-    except ValueError:
-        return t
-
-
-def parse_map_yaml(text: str) -> MapMetadata:
-    """Parse the flat ``key: value`` yaml of a map_server map (comments and flow lists supported).
-
-    Examples
-    --------
-    >>> m = parse_map_yaml("image: a.pgm\\nresolution: 0.05\\norigin: [-1.0, -2, 0.0]\\nnegate: 0\\n"
-    ...                    "occupied_thresh: 0.65\\nfree_thresh: 0.196  # comment\\n")
-    >>> m.resolution_m, m.origin.x_m, m.negate, m.free_thresh
-    (0.05, -1.0, False, 0.196)
-    >>> parse_map_yaml("resolution: 0.05")  # doctest: +IGNORE_EXCEPTION_DETAIL
-    Traceback (most recent call last):
-    ...
-    sim.robot.maps.MapFormatError: map yaml lacks 'image'
-    """
-    fields: dict[str, Any] = {}
-    for raw in text.splitlines():
-        line = raw.split("#", 1)[0].rstrip()
-        if not line.strip():
-            continue
-        if ":" not in line:
-            raise MapFormatError(f"cannot parse map yaml line {raw!r}")
-        key, value = line.split(":", 1)
-        fields[key.strip()] = _parse_scalar(value)
-    for key in ("image", "resolution", "origin"):
-        if key not in fields:
-            raise MapFormatError(f"map yaml lacks {key!r}")
-    origin = fields["origin"]
-    if not isinstance(origin, list) or len(origin) != 3:
-        raise MapFormatError(f"origin must be [x, y, yaw], got {origin!r}")
-    res = float(fields["resolution"])
-    if not res > 0.0:
-        raise MapFormatError(f"resolution must be > 0, got {res}")
-    return MapMetadata(
-        image=str(fields["image"]),
-        resolution_m=res,
-        origin=Pose2D(float(origin[0]), float(origin[1]), float(origin[2])),
-        negate=bool(int(fields.get("negate", 0))),
-        occupied_thresh=float(fields.get("occupied_thresh", 0.65)),
-        free_thresh=float(fields.get("free_thresh", 0.196)),
-        mode=str(fields.get("mode", "trinary")),
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,43 +128,35 @@ class OccupancyGrid:
         return self.shape[0] * self.resolution_m
 
     # ---- frames ----------------------------------------------------------------------------------
+    @cached_property
+    def frame(self) -> GridFrame:
+        """The grid's frame: row 0 at the bottom, the origin pose at the bottom-left cell's outer corner."""
+        o = self.origin
+        rows, cols = self.shape
+        return GridFrame(rows, cols, float(self.resolution_m), "south", float(o.x_m), float(o.y_m),
+                         float(o.theta_rad))
+
     def world_to_grid(self, x_m: FloatArray | float,
                       y_m: FloatArray | float) -> tuple[FloatArray, FloatArray]:
         """Map-frame points -> grid-aligned coordinates ``(gx_m, gy_m)`` from cell (0,0)'s outer corner."""
-        o = self.origin
-        dx = np.asarray(x_m, dtype=float) - o.x_m
-        dy = np.asarray(y_m, dtype=float) - o.y_m
-        c, s = math.cos(o.theta_rad), math.sin(o.theta_rad)
-        return c * dx + s * dy, -s * dx + c * dy
+        return self.frame.local_to_grid_m(x_m, y_m)
 
     def grid_to_world(self, gx_m: FloatArray | float,
                       gy_m: FloatArray | float) -> tuple[FloatArray, FloatArray]:
         """Inverse of :meth:`world_to_grid`."""
-        o = self.origin
-        gx = np.asarray(gx_m, dtype=float)
-        gy = np.asarray(gy_m, dtype=float)
-        c, s = math.cos(o.theta_rad), math.sin(o.theta_rad)
-        return o.x_m + c * gx - s * gy, o.y_m + s * gx + c * gy
+        return self.frame.grid_m_to_local(gx_m, gy_m)
 
     def world_to_cell(self, x_m: FloatArray | float, y_m: FloatArray | float) -> tuple[IntArray, IntArray]:
         """Map-frame points -> ``(row, col)`` (floor; may be out of bounds, check :meth:`in_bounds`)."""
-        gx, gy = self.world_to_grid(x_m, y_m)
-        col = np.floor(gx / self.resolution_m).astype(np.int64)
-        row = np.floor(gy / self.resolution_m).astype(np.int64)
-        return row, col
+        return self.frame.local_to_cell(x_m, y_m)
 
     def cell_to_world(self, row: IntArray | int, col: IntArray | int) -> tuple[FloatArray, FloatArray]:
         """Centre of cell ``(row, col)`` in the map frame."""
-        gx = (np.asarray(col, dtype=float) + 0.5) * self.resolution_m
-        gy = (np.asarray(row, dtype=float) + 0.5) * self.resolution_m
-        return self.grid_to_world(gx, gy)
+        return self.frame.cell_to_local(row, col)
 
     def in_bounds(self, row: IntArray | int, col: IntArray | int) -> BoolArray:
         """True where ``(row, col)`` is inside the grid."""
-        r = np.asarray(row)
-        c = np.asarray(col)
-        out: BoolArray = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-        return out
+        return self.frame.contains_cell(row, col)
 
     def classify(self, x_m: FloatArray | float, y_m: FloatArray | float) -> IntArray:
         """:class:`CellClass` code of the cell holding each map-frame point (``OUTSIDE`` off the grid)."""
@@ -296,26 +212,19 @@ def grid_from_image(image: NDArray[Any], meta: MapMetadata) -> OccupancyGrid:
     Examples
     --------
     >>> img = np.array([[0, 254], [205, 254]], dtype=np.uint8)       # top row: occupied, free
-    >>> g = grid_from_image(img, MapMetadata("x", 1.0, Pose2D(0, 0, 0)))
+    >>> g = grid_from_image(img, MapMetadata("x", 1.0))
     >>> g.occupied.astype(int).tolist(), g.unknown.astype(int).tolist()   # row 0 is now the bottom
     ([[0, 0], [1, 0]], [[1, 0], [0, 0]])
     """
-    arr = np.asarray(image)
-    if arr.ndim == 3:
-        channels = arr.shape[2]
-        if channels in (2, 4):
-            arr = arr[..., : channels - 1]
-        value = arr.astype(float).mean(axis=2)
-    elif arr.ndim == 2:
-        value = arr.astype(float)
-    else:
-        raise MapFormatError(f"map image must be 2-D or 3-D, got shape {arr.shape}")
-    p = value / 255.0 if meta.negate else (255.0 - value) / 255.0
-    occupied = p > meta.occupied_thresh
-    free = p < meta.free_thresh
-    # flip: image row 0 is the top, grid row 0 is the bottom
-    return OccupancyGrid(occupied[::-1].copy(), free[::-1].copy(), meta.resolution_m, meta.origin,
-                         occupancy=p[::-1].copy())
+    occupied, free, p = classify_grey(grey_from_pixels(image), meta)
+    return OccupancyGrid(occupied, free, meta.resolution_m,
+                         Pose2D(meta.origin_x_m, meta.origin_y_m, meta.origin_yaw_rad), occupancy=p)
+
+
+def _from_ros(m: RosMap) -> OccupancyGrid:
+    o = m.meta
+    origin = Pose2D(o.origin_x_m, o.origin_y_m, o.origin_yaw_rad)
+    return OccupancyGrid(m.occupied, m.free, o.resolution_m, origin, occupancy=m.occupancy)
 
 
 def grid_from_rectangles(width_m: float, height_m: float, resolution_m: float,
@@ -349,25 +258,12 @@ def grid_from_rectangles(width_m: float, height_m: float, resolution_m: float,
 
 
 def load_map(yaml_path: str | Path) -> OccupancyGrid:
-    """Load a ROS map_server map: read the yaml, then its image (PGM/PNG via Pillow), relative to the yaml.
+    """Load a ROS map_server map: the yaml, then the image it names (relative to the yaml's folder).
 
     Raises
     ------
     MapFormatError
         If the yaml is malformed or the image cannot be read.
     """
-    from PIL import Image
-
     path = Path(yaml_path)
-    meta = parse_map_yaml(path.read_text())
-    img_path = Path(meta.image)
-    if not img_path.is_absolute():
-        img_path = path.parent / img_path
-    try:
-        with Image.open(img_path) as im:
-            if im.mode in ("I;16", "I;16B", "I"):
-                raise MapFormatError(f"{img_path}: 16-bit map images are not supported")
-            pixels = np.asarray(im.convert("L") if im.mode in ("P", "1") else im)
-    except OSError as exc:
-        raise MapFormatError(f"cannot read map image {img_path}: {exc}") from exc
-    return grid_from_image(pixels, meta)
+    return _from_ros(read_map_server(path.read_text(), lambda name: (path.parent / name).read_bytes()))

@@ -128,16 +128,13 @@ class _Objective(ob.OptimizationObjective):  # type: ignore[misc]
     def __init__(self, si: Any, space: SearchSpace, field: FloatArray, params: CourierParams) -> None:
         super().__init__(si)
         self._f = field
-        c, s = math.cos(space.origin_yaw_rad), math.sin(space.origin_yaw_rad)
-        self._g = (space.origin_x_m, space.origin_y_m, c, s, space.resolution_m, space.robot_radius_m,
-                   params.eps_m, params.delta_1, params.delta_2)
+        self._to_cells = space.frame.grid_cells_fn()
+        self._g = (space.resolution_m, space.robot_radius_m, params.eps_m, params.delta_1, params.delta_2)
 
     def motionCost(self, s1: Any, s2: Any) -> Any:
-        ox, oy, c, s, res, rr, eps, d1, d2 = self._g
-        a, b = s1[0] - ox, s1[1] - oy
-        d, e = s2[0] - ox, s2[1] - oy
-        return ob.Cost(_motion_cost(self._f, (c * a + s * b) / res, (-s * a + c * b) / res,
-                                    (c * d + s * e) / res, (-s * d + c * e) / res, res, rr, eps, d1, d2))
+        res, rr, eps, d1, d2 = self._g
+        return ob.Cost(_motion_cost(self._f, *self._to_cells(s1[0], s1[1]), *self._to_cells(s2[0], s2[1]),
+                                    res, rr, eps, d1, d2))
 
 
 def courier_plan(space: SearchSpace, start_xy_m: NDArray[Any] | tuple[float, float],

@@ -9,8 +9,10 @@ Frames and units
 Map frame metres, x right/east, y up/north (as ``sim.robot.maps``). Grids are indexed ``[row, col]`` with
 **row 0 at the bottom** (smallest y); cell ``(row, col)`` covers ``[col*res, (col+1)*res] x
 [row*res, (row+1)*res]`` in *grid-aligned* coordinates, which are the map frame rotated by the origin yaw
-and shifted by the origin (the ROS map_server convention). The static map is any object shaped like
-``sim.robot.maps.OccupancyGrid`` (:class:`StaticMap`); the cloud does not import ``sim``.
+and shifted by the origin (the ROS map_server convention): :attr:`SearchSpace.frame` is that
+:class:`~app.navigation.frame.GridFrame` (``row0="south"``), and every conversion goes through it. The
+static map is any object shaped like ``sim.robot.maps.OccupancyGrid`` (:class:`StaticMap`); the cloud does
+not import ``sim``.
 
 Guarantee (what "valid" means, testable)
 ---------------------------------------
@@ -37,6 +39,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
 from app.navigation.exceptions import InvalidParameter
+from app.navigation.frame import GridFrame
 
 __all__ = [
     "SearchSpace",
@@ -199,6 +202,8 @@ class SearchSpace:
         1 where the robot centre may not be (static + sensed obstacles, inflated).
     static_clearance_m : (rows, cols) float
         Distance from each cell centre to the nearest statically blocked cell centre.
+    frame : GridFrame
+        The grid's frame (row 0 at the bottom, the map's origin pose).
     obstacles_xy_m, obstacles_radius_m
         The sensed obstacles of this space (map frame), empty for the static space.
 
@@ -220,10 +225,7 @@ class SearchSpace:
     blocked_static: BoolArray
     blocked: U8Array
     static_clearance_m: FloatArray
-    resolution_m: float
-    origin_x_m: float
-    origin_y_m: float
-    origin_yaw_rad: float
+    frame: GridFrame
     robot_radius_m: float
     blocked_static_inflated: U8Array
     obstacles_xy_m: FloatArray
@@ -249,8 +251,9 @@ class SearchSpace:
         blocked.setflags(write=False)
         dist.setflags(write=False)
         o = grid.origin
-        return cls(blocked, infl, dist, res, float(o.x_m), float(o.y_m), float(o.theta_rad),
-                   float(robot_radius_m), infl, np.zeros((0, 2)), np.zeros(0))
+        frame = GridFrame(int(blocked.shape[0]), int(blocked.shape[1]), res, "south", float(o.x_m),
+                          float(o.y_m), float(o.theta_rad))
+        return cls(blocked, infl, dist, frame, float(robot_radius_m), infl, np.zeros((0, 2)), np.zeros(0))
 
     def with_obstacles(self, points_xy_m: NDArray[Any], people_xy_m: NDArray[Any] | None = None,
                        people_radius_m: float | NDArray[Any] = 0.25) -> SearchSpace:
@@ -273,9 +276,8 @@ class SearchSpace:
             r_cells = (rad + self.robot_radius_m) / self.resolution_m + _HALF_DIAG
             _stamp(mask, gx, gy, np.ascontiguousarray(r_cells))
         mask.setflags(write=False)
-        return SearchSpace(self.blocked_static, mask, self.static_clearance_m, self.resolution_m,
-                           self.origin_x_m, self.origin_y_m, self.origin_yaw_rad, self.robot_radius_m,
-                           self.blocked_static_inflated, xy, rad)
+        return SearchSpace(self.blocked_static, mask, self.static_clearance_m, self.frame,
+                           self.robot_radius_m, self.blocked_static_inflated, xy, rad)
 
     # ---- frames --------------------------------------------------------------------------------------
     @property
@@ -283,25 +285,24 @@ class SearchSpace:
         """``(rows, cols)``."""
         return (int(self.blocked.shape[0]), int(self.blocked.shape[1]))
 
+    @property
+    def resolution_m(self) -> float:
+        """Cell size (m)."""
+        return float(self.frame.cell_size_m)
+
     def to_grid_cells(self, xy_m: NDArray[Any]) -> tuple[FloatArray, FloatArray]:
         """Map-frame ``(N, 2)`` metres to grid-aligned ``(gx, gy)`` in cell units.
 
         Cell ``(i, j)`` is ``[j, j+1) x [i, i+1)``.
         """
         p = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-        c, s = math.cos(self.origin_yaw_rad), math.sin(self.origin_yaw_rad)
-        dx = p[:, 0] - self.origin_x_m
-        dy = p[:, 1] - self.origin_y_m
-        gx = np.ascontiguousarray((c * dx + s * dy) / self.resolution_m)
-        gy = np.ascontiguousarray((-s * dx + c * dy) / self.resolution_m)
-        return gx, gy
+        gx, gy = self.frame.local_to_grid_cells(p[:, 0], p[:, 1])
+        return np.ascontiguousarray(gx), np.ascontiguousarray(gy)
 
     def cells_to_world(self, rows: NDArray[Any], cols: NDArray[Any]) -> FloatArray:
         """Centres of cells ``(rows, cols)`` in the map frame, ``(N, 2)``."""
-        gx = (np.asarray(cols, dtype=np.float64) + 0.5) * self.resolution_m
-        gy = (np.asarray(rows, dtype=np.float64) + 0.5) * self.resolution_m
-        c, s = math.cos(self.origin_yaw_rad), math.sin(self.origin_yaw_rad)
-        return np.stack([self.origin_x_m + c * gx - s * gy, self.origin_y_m + s * gx + c * gy], axis=1)
+        x, y = self.frame.cell_to_local(rows, cols)
+        return np.stack([x, y], axis=1)
 
     def free_bounds_m(self) -> tuple[float, float, float, float]:
         """Map-frame bounding box ``(x_min, y_min, x_max, y_max)`` of the free cells (the sampling box)."""
@@ -366,25 +367,19 @@ class SearchSpace:
     # ---- scalar hooks for OMPL callbacks (no array allocation) -------------------------------------------
     def state_fn(self) -> Any:
         """A fast ``f(x_m, y_m) -> bool`` for OMPL's state validity checker."""
-        mask, ox, oy, res = self.blocked, self.origin_x_m, self.origin_y_m, self.resolution_m
-        c, s = math.cos(self.origin_yaw_rad), math.sin(self.origin_yaw_rad)
+        mask, to_cells = self.blocked, self.frame.grid_cells_fn()
 
         def f(x: float, y: float) -> bool:
-            dx, dy = x - ox, y - oy
-            return bool(_cell_free(mask, (c * dx + s * dy) / res, (-s * dx + c * dy) / res))
+            return bool(_cell_free(mask, *to_cells(x, y)))
 
         return f
 
     def motion_fn(self) -> Any:
         """A fast ``f(x0, y0, x1, y1) -> bool`` for OMPL's motion validator (exact cell walk)."""
-        mask, ox, oy, res = self.blocked, self.origin_x_m, self.origin_y_m, self.resolution_m
-        c, s = math.cos(self.origin_yaw_rad), math.sin(self.origin_yaw_rad)
+        mask, to_cells = self.blocked, self.frame.grid_cells_fn()
 
         def f(x0: float, y0: float, x1: float, y1: float) -> bool:
-            a, b = x0 - ox, y0 - oy
-            d, e = x1 - ox, y1 - oy
-            return bool(_segment_free(mask, (c * a + s * b) / res, (-s * a + c * b) / res,
-                                      (c * d + s * e) / res, (-s * d + c * e) / res))
+            return bool(_segment_free(mask, *to_cells(x0, y0), *to_cells(x1, y1)))
 
         return f
 

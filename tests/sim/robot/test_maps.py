@@ -1,4 +1,7 @@
-"""Map loading conventions on every real map, checked against the map_server previews (not the loader)."""
+"""The simulator's map loading on every real map, checked against the map_server previews (not the loader).
+
+The format rules themselves (yaml, thresholds, negate, decoding) are tested with the reader they live in,
+``tests/app/navigation/test_rosmap.py``."""
 
 from __future__ import annotations
 
@@ -18,7 +21,6 @@ from sim.robot.maps import (
     grid_from_image,
     grid_from_rectangles,
     load_map,
-    parse_map_yaml,
 )
 
 MAPS = [
@@ -90,26 +92,24 @@ def test_cell_world_round_trip_with_rotated_origin():
     assert float(cy) == pytest.approx(-1.0 + 0.15 * math.sin(0.5) + 0.05 * math.cos(0.5))
 
 
-def test_negate_and_thresholds_follow_map_server():
+def test_grid_from_image_is_the_readers_classification_on_the_simulators_grid():
     img = np.array([[0, 50, 100, 150, 200, 205, 206, 254, 255]], dtype=np.uint8)
-    meta = MapMetadata("x", 1.0, Pose2D(0, 0, 0), negate=False, occupied_thresh=0.65, free_thresh=0.196)
+    meta = MapMetadata("x", 0.5, 1.0, 2.0, 0.0, negate=False, occupied_thresh=0.65, free_thresh=0.196)
     g = grid_from_image(img, meta)
     p = (255 - img[0].astype(float)) / 255
-    assert np.array_equal(g.occupied[0], p > 0.65)
-    assert np.array_equal(g.free[0], p < 0.196)
-    neg = grid_from_image(img, MapMetadata("x", 1.0, Pose2D(0, 0, 0), negate=True))
-    assert np.array_equal(neg.occupied[0], img[0] / 255 > 0.65)
+    assert np.array_equal(g.occupied[0], p > 0.65) and np.array_equal(g.free[0], p < 0.196)
+    assert (g.resolution_m, g.origin) == (0.5, Pose2D(1.0, 2.0, 0.0)) and g.frame.row0 == "south"
     rgb = grid_from_image(np.repeat(img[..., None], 3, axis=2), meta)
     assert np.array_equal(rgb.occupied, g.occupied)
 
 
-def test_yaml_errors_are_typed():
-    with pytest.raises(MapFormatError):
-        parse_map_yaml("image: a.pgm\nresolution: 0.05\n")
-    with pytest.raises(MapFormatError):
-        parse_map_yaml("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n")
-    with pytest.raises(MapFormatError):
-        parse_map_yaml("image: a.pgm\nresolution: 0.05\norigin: [0, 0]\n")
+def test_bad_files_are_typed_errors(tmp_path):
+    (tmp_path / "a.yaml").write_text("image: a.pgm\nresolution: 0.05\n")
+    with pytest.raises(MapFormatError, match="origin"):
+        load_map(tmp_path / "a.yaml")
+    (tmp_path / "b.yaml").write_text("image: nothing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    with pytest.raises(MapFormatError, match="cannot read map image"):
+        load_map(tmp_path / "b.yaml")
 
 
 def test_distance_transform_matches_brute_force():

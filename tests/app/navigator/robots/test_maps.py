@@ -1,4 +1,5 @@
-"""The cloud's map reader against the simulator's (an independent implementation of map_server's rules)."""
+"""The cloud's robot maps against the simulator's: the same reader (:mod:`app.navigation.rosmap`) behind
+two adapters, cell for cell and point for point on the carried maps; map ids, PNG export, errors."""
 
 from __future__ import annotations
 
@@ -8,11 +9,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.navigator.robots.maps import MapError, load_map, map_png, parse_map_yaml, resolve_map_yaml
+from app.navigator.robots.maps import MapError, load_map, load_map_yaml, map_png, resolve_map_yaml
 from sim.robot.maps import CellClass
 from sim.robot.maps import load_map as sim_load_map
 
-MAP_IDS = ["g4s_office", "collection_museum", "willow_garage", "intel_lab", "nav2_depot", "nav2_warehouse"]
+# the nine carried maps (willow_garage resolves to the original yaml, sorted first)
+MAP_IDS = ["g4s_office", "collection_museum", "willow_garage", "intel_lab", "nav2_depot", "nav2_warehouse",
+           "mit_csail", "nav2_turtlebot3_world", "willow_garage/willow-2010-02-18-0.10_walls"]
 
 
 @pytest.mark.parametrize("map_id", MAP_IDS)
@@ -71,7 +74,9 @@ def test_map_ids_resolve_by_folder_stem_or_path_and_refuse_traversal(datasets, t
     ("image: a.pgm\nresolution: 0\norigin: [0, 0, 0]", "resolution"),
     ("image: a.pgm\nresolution: 0.05\norigin: [0, 0]", "origin"),
     ("image: a.pgm\nresolution: 0.05\norigin: [0, nan, 0]", "origin"),
+    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]", "cannot read map image"),
 ])
-def test_bad_yaml_names_the_field(text, what):
+def test_bad_files_are_map_errors_naming_the_field(tmp_path, text, what):
+    (tmp_path / "m.yaml").write_text(text)
     with pytest.raises(MapError, match=what):
-        parse_map_yaml(text)
+        load_map_yaml(tmp_path / "m.yaml")
