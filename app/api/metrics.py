@@ -37,6 +37,11 @@ class FleetCollector:
             rej = CounterMetricFamily("cloudnav_bus_rejected_messages", "Bus messages rejected at validation")
             rej.add_metric([], self.fleet.bus.rejected)
             yield rej
+            spoof = CounterMetricFamily(
+                "cloudnav_bus_spoofed_messages", "Bus messages naming another agent than their key (rejected)"
+            )
+            spoof.add_metric([], self.fleet.bus.spoofed)
+            yield spoof
 
 
 class Metrics:

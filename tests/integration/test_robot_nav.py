@@ -175,14 +175,20 @@ def nav(system, office):
             lambda: (system.agent("robot", "navtest-1") or {}).get("present"), 20, 0.1, "fake robot present"
         )
 
+        # a robot may not see others' presence (the bus's access control): ask as the cloud
+        cloud = zenoh.open(system.client_config(cloud=True))
+
         def navigator_alive():
             return [
                 r
-                for r in robot.session.liveliness().get("cloudnav/v1/alive/navigator/*", timeout=1.0)
+                for r in cloud.liveliness().get("cloudnav/v1/alive/navigator/*", timeout=1.0)
                 if r.ok is not None
             ]
 
-        wait_until(navigator_alive, 30, 0.2, "the navigator's liveliness token")
+        try:
+            wait_until(navigator_alive, 30, 0.2, "the navigator's liveliness token")
+        finally:
+            cloud.close()
         wait_until(
             lambda: system.http.get("/api/v1/robots/navtest-1/nav").json().get("scan"),
             20,
