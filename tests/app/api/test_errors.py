@@ -7,12 +7,14 @@ import importlib
 import inspect
 
 import pytest
+from fastapi.testclient import TestClient
 
 from app.api.errors import DOMAIN_ERRORS, domain_error
+from app.api.main import create_app
 from app.navigation.exceptions import OutsideMap
 from app.navigator.maps.exceptions import InvalidJobRequest
 from app.navigator.uav.exceptions import ForbiddenEndpoint
-from tests.app.api.conftest import bearer
+from tests.app.api.conftest import OPERATOR, bearer, offline_settings
 
 DOMAIN_MODULES = [
     "app.navigator.maps.exceptions",
@@ -73,6 +75,8 @@ def test_401_keeps_www_authenticate_and_403_names_the_role(client):
     assert r.headers["www-authenticate"] == "Bearer"
     err = assert_error_shape(client.get("/api/v1/vehicles", headers=bearer("cn_wrong")), 401)
     assert "invalid" in err["message"]
+    # a token in the query string is read on WebSockets only
+    assert client.get(f"/api/v1/vehicles?token={OPERATOR}").status_code == 401
     r = client.post("/api/v1/vehicles/u1/commands", json={"name": "arm"}, headers=bearer(client.viewer))
     err = assert_error_shape(r, 403)
     assert err["message"] == "role 'viewer' may not command vehicles: needs operator"
@@ -215,3 +219,16 @@ def test_a_5_mb_string_is_not_echoed_back(client):
         assert_error_shape(r, 422)
         assert len(r.content) < 10_000, (url, len(r.content))
         assert "xxxxxxxxxx" not in r.text
+
+
+def test_an_unexpected_error_is_a_500_with_the_one_shape_and_no_detail(tmp_path):
+    app = create_app(offline_settings(tmp_path))
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise RuntimeError("secret internals")
+
+    with TestClient(app, raise_server_exceptions=False) as c:
+        r = c.get("/boom")
+    err = assert_error_shape(r, 500, field=None)
+    assert err["code"] == "internal_error" and "secret" not in r.text
