@@ -15,7 +15,7 @@ from app.api.deps import Admin, StoreDep
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
 
-router = APIRouter(tags=["system"])
+router = APIRouter()
 
 
 def _check(fn: Any) -> dict[str, Any]:
@@ -72,6 +72,7 @@ def _health(request: Request) -> dict[str, Any]:
 
 @router.get(
     "/health",
+    tags=["system"],
     response_model=HealthPublic,
     responses={503: {"model": HealthPublic, "description": "Degraded: the same report, a check failed"}},
     summary="Redis, a Celery worker, the store and Zenoh, each checked with a timeout",
@@ -84,6 +85,7 @@ async def health(request: Request, response: Response) -> dict[str, Any]:
 
 @router.get(
     "/metrics",
+    tags=["system"],
     response_class=Response,
     responses={200: {"description": "Prometheus text exposition",
                      "content": {CONTENT_TYPE_LATEST.split(";")[0]: {"schema": {"type": "string"}}}}},
