@@ -7,11 +7,15 @@ process, a WebSocket client of ``/api/v1/fleet`` plus — the baseline, side by 
 on the same telemetry keys. Latency is receive time minus the telemetry's own send timestamp (one clock: one
 machine). It prints p50/p99 latency and delivered messages/s for both paths, and their ratio.
 
-    python bench/fleet_load.py                 # N = 10, 50, 100; 10 s each
-    python bench/fleet_load.py --n 100 --seconds 20
+    python bench/fleet_load.py                 # N = 10, 50, 100; 10 s each; plain TCP and TLS
+    python bench/fleet_load.py --n 100 --seconds 20 --transport tls
 Target: 100 agents at 10 Hz with p99 under 100 ms on a 2-core machine. The rows with the per-vehicle stream
-throttle off show the pipeline itself; the last row runs with the default throttle (0.05 s), which by design
-may hold an update back by up to its interval.
+throttle off show the pipeline itself; the last row of each transport runs with the default throttle (0.05 s),
+which by design may hold an update back by up to its interval.
+
+``--transport tls`` runs the bus as deployed: the router on ``tls/`` with mutual TLS and the access-control
+rules of the N enrolled agents (each agent presents its own certificate; the Zenoh-only baseline subscriber
+presents the cloud's), beside the plain ``tcp/`` rows.
 """
 
 from __future__ import annotations
@@ -35,7 +39,9 @@ from websockets.sync.client import connect
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from agents.common import AgentLink, AgentLinkConfig, zenoh_client_config  # noqa: E402
+from agents.common import AgentIdentity, AgentLink, AgentLinkConfig, zenoh_client_config  # noqa: E402
+from app.fleet.acl import cloud_client_config  # noqa: E402
+from app.fleet.pki import Pki  # noqa: E402
 from app.settings import Settings  # noqa: E402
 from cloudnav.services import free_port  # noqa: E402
 from protocol import (  # noqa: E402
@@ -52,11 +58,17 @@ TOKEN = "cn_bench-fleet-load-token-0000000000000000"
 
 
 # ------------------------------------------------------------------- publisher process
-def publisher(endpoint: str, ids: list[str], rate_hz: float, seconds: float) -> None:
+def publisher(endpoint: str, ids: list[str], rate_hz: float, seconds: float, identities: str = "") -> None:
     def on_command(req: CommandRequest) -> CommandAck:
         return CommandAck(command_id=req.command_id, result=CommandResult.ACCEPTED, t_unix_s=time.time())
 
-    links = [AgentLink(AgentLinkConfig("robot", i, endpoint=endpoint), on_command=on_command) for i in ids]
+    def ident(i: str) -> AgentIdentity | None:
+        return AgentIdentity.from_folder(Path(identities) / i) if identities else None
+
+    links = [
+        AgentLink(AgentLinkConfig("robot", i, endpoint=endpoint, identity=ident(i)), on_command=on_command)
+        for i in ids
+    ]
     for link in links:
         link.start()
     period = 1.0 / rate_hz
@@ -92,10 +104,17 @@ def publisher(endpoint: str, ids: list[str], rate_hz: float, seconds: float) -> 
 
 
 # ---------------------------------------------------------------------------- one run
-def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -> dict[str, float]:
+def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str, tls: bool) -> dict[str, float]:
     tmp = Path(tempfile.mkdtemp(prefix="cloudnav-bench-"))
     api_port, zenoh_port = free_port(), free_port()
-    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{zenoh_port}"
+    ids = [f"bench-{i:03d}" for i in range(n)]
+    pki = Pki(tmp / "pki")
+    identities = ""
+    if tls:  # enrolled before the router opens, as `cloudnav up` does
+        for i in ids:
+            pki.enrol(i, "robot")[1].write(tmp / "identities" / i)
+        identities = str(tmp / "identities")
     env = {
         **os.environ,
         "CLOUDNAV_DATA_DIR": str(tmp),
@@ -125,7 +144,6 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
             if time.monotonic() > deadline:
                 raise RuntimeError("API did not start")
             time.sleep(0.2)
-        ids = [f"bench-{i:03d}" for i in range(n)]
         chunks = [ids[p::procs] for p in range(procs)]
         for chunk in chunks:
             if chunk:
@@ -140,6 +158,8 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
                             ",".join(chunk),
                             "--seconds",
                             str(seconds + 20),
+                            "--identities",
+                            identities,
                         ],
                         start_new_session=True,
                     )
@@ -155,7 +175,7 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
                 with z_lock:
                     z_lat.append(time.time() - t)
 
-        zs = zenoh.open(zenoh_client_config(endpoint))
+        zs = zenoh.open(cloud_client_config(endpoint, pki) if tls else zenoh_client_config(endpoint))
         sub = zs.declare_subscriber(telemetry_pattern("robot"), on_sample)
         ws_lat: list[float] = []
         last_t: dict[str, float] = {}
@@ -208,6 +228,7 @@ def run(n: int, seconds: float, procs: int, throttle_s: float, redis_url: str) -
             os.killpg(api.pid, signal.SIGKILL)
     ws_ms, z_ms = np.array(ws_lat) * 1000, np.array(z_lat) * 1000
     return {
+        "transport": "tls" if tls else "tcp",
         "n": n,
         "throttle_s": throttle_s,
         "ws_p50": float(np.percentile(ws_ms, 50)),
@@ -228,28 +249,35 @@ def main() -> int:
     ap.add_argument("--redis", default=os.environ.get("CLOUDNAV_REDIS_URL", "redis://127.0.0.1:6379/14"))
     ap.add_argument("--publisher", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--ids", default="", help=argparse.SUPPRESS)
+    ap.add_argument("--identities", default="", help=argparse.SUPPRESS)
+    ap.add_argument("--transport", default="tcp,tls", help="comma-separated: tcp (plain), tls (mTLS + ACL)")
     args = ap.parse_args()
     if args.publisher:
-        publisher(args.publisher, args.ids.split(","), 10.0, args.seconds)
+        publisher(args.publisher, args.ids.split(","), 10.0, args.seconds, args.identities)
         return 0
     rows = []
     default_throttle = Settings().ws_min_interval_s
     plan = [(int(n), 0.0) for n in args.n.split(",")] + [
         (max(int(n) for n in args.n.split(",")), default_throttle)
     ]
-    for n, throttle in plan:
-        print(f"running N={n} (stream throttle {throttle:g} s) for {args.seconds:.0f} s ...", flush=True)
-        rows.append(run(n, args.seconds, args.procs, throttle, args.redis))
+    for transport in args.transport.split(","):
+        if transport not in ("tcp", "tls"):
+            ap.error(f"--transport: {transport!r} is neither tcp nor tls")
+        for n, throttle in plan:
+            print(f"running {transport} N={n} (stream throttle {throttle:g} s) for {args.seconds:.0f} s ...",
+                  flush=True)
+            rows.append(run(n, args.seconds, args.procs, throttle, args.redis, tls=transport == "tls"))
     print()
     print(
-        "| agents | throttle s | offered msg/s | WS msg/s | WS p50 ms | WS p99 ms | Zenoh-only p50 ms |"
+        "| bus | agents | throttle s | offered msg/s | WS msg/s | WS p50 ms | WS p99 ms | Zenoh-only p50 ms |"
         " Zenoh-only p99 ms | p99 ratio WS/Zenoh | target p99 < 100 ms |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ok = "met" if r["ws_p99"] < 100 else "NOT met"
         print(
-            f"| {r['n']} | {r['throttle_s']:.2f} | {r['offered']:.0f} | {r['ws_rate']:.0f} | "
+            f"| {r['transport']} | {r['n']} | {r['throttle_s']:.2f} | {r['offered']:.0f} | "
+            f"{r['ws_rate']:.0f} | "
             f"{r['ws_p50']:.1f} | {r['ws_p99']:.1f} | {r['z_p50']:.1f} | {r['z_p99']:.1f} | "
             f"{r['ws_p99'] / max(r['z_p99'], 1e-6):.1f}x | {ok} |"
         )
