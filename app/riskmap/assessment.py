@@ -18,6 +18,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from app.navigation.frame import FORBIDDEN
 from app.riskmap.aircraft import Aircraft, Normal
 from app.riskmap.correlate import FFTCorrelator, correlate_direct
 from app.riskmap.descent import (
@@ -380,7 +381,8 @@ def forbidden_mask(layers: RiskLayers, mission: MissionProfile) -> BoolArray:
 
 
 def merge_event_maps(event_maps_per_h: Mapping[str, FloatArray], forbidden: BoolArray) -> FloatArray:
-    """The risk-based map (3.16)-(3.17): -1 where forbidden, else the sum of the event risks.
+    """The risk-based map (3.16)-(3.17): :data:`~app.navigation.frame.FORBIDDEN` (-1) where forbidden,
+    else the sum of the event risks.
 
     Examples
     --------
@@ -393,7 +395,7 @@ def merge_event_maps(event_maps_per_h: Mapping[str, FloatArray], forbidden: Bool
     total = np.zeros(shape)
     for arr in event_maps_per_h.values():
         total = total + arr  # (3.17)
-    return np.asarray(np.where(forbidden, -1.0, total))  # (3.16)
+    return np.asarray(np.where(forbidden, FORBIDDEN, total))  # (3.16)
 
 
 # --------------------------------------------------------------------------------------------------
