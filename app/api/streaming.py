@@ -19,7 +19,7 @@ from typing import Any
 
 from fastapi import WebSocket, WebSocketDisconnect
 
-__all__ = ["Deltas", "StreamSource", "Throttle", "run_until_disconnect", "serve_stream"]
+__all__ = ["ChannelWake", "Deltas", "StreamSource", "Throttle", "run_until_disconnect", "serve_stream"]
 
 Message = dict[str, Any]
 
@@ -80,6 +80,44 @@ class StreamSource:
 
     async def on_keepalive(self) -> None:
         """Called after each keepalive (e.g. to revive a stale job)."""
+
+
+class ChannelWake:
+    """Calls ``wake()`` on every message published on one Redis pub/sub channel (how a stream learns that
+    a job moved: the job runner announces each change there). Every Redis wait has a timeout; while Redis
+    cannot be reached it retries every ``retry_s`` and the source's slow ``poll_s`` carries the stream."""
+
+    def __init__(self, redis_url: str, channel: str, retry_s: float = 2.0, timeout_s: float = 2.0) -> None:
+        self.redis_url, self.channel, self.retry_s, self.timeout_s = redis_url, channel, retry_s, timeout_s
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self, wake: Callable[[], None]) -> None:
+        self._task = asyncio.get_running_loop().create_task(self._listen(wake))
+
+    def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+
+    async def _listen(self, wake: Callable[[], None]) -> None:
+        import redis.asyncio as aioredis
+
+        while True:
+            client = aioredis.Redis.from_url(self.redis_url, socket_connect_timeout=self.timeout_s,
+                                             socket_timeout=self.timeout_s + 1.0)
+            try:
+                async with client.pubsub() as pubsub:
+                    await pubsub.subscribe(self.channel)
+                    wake()  # a change may have fallen before the subscription: look once
+                    while True:
+                        msg = await pubsub.get_message(ignore_subscribe_messages=True, timeout=1.0)
+                        if msg is not None:
+                            wake()
+            except asyncio.CancelledError:
+                raise
+            except Exception:  # Redis went away: the slow poll carries the stream until it is back
+                await asyncio.sleep(self.retry_s)
+            finally:
+                await client.aclose()
 
 
 async def serve_stream(websocket: WebSocket, source: StreamSource) -> None:

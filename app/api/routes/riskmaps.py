@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,8 @@ import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before c
 from app.api.deps import WS_NOT_FOUND, CeleryDep, Commander, Reader, SettingsDep, StoreDep, StreamReader
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
-from app.api.streaming import Deltas, StreamSource, serve_stream
+from app.api.streaming import ChannelWake, Deltas, StreamSource, serve_stream
+from app.navigator.jobs import JobKind, job_channel
 from app.navigator.maps.exceptions import InvalidJobRequest
 from app.navigator.maps.jobs import JobRecord, JobState, advance
 from app.navigator.maps.repository import RiskMapRepository
@@ -265,14 +267,25 @@ def get_file(job_id: str, filename: str, store: StoreDep, settings: SettingsDep,
 # --------------------------------------------------------------------------------------- stream
 class JobStream(StreamSource):
     """Snapshot of the job, then one ``progress`` message per state change (``seq`` increasing), the last
-    one (a final state) with the whole resource; then the server closes."""
+    one (a final state) with the whole resource; then the server closes.
 
-    poll_s = 0.1
+    The job runner announces every change on the job's Redis channel (:func:`job_channel`): that wakes
+    the stream, which then reads the changes from the store in order. A slow poll covers a Redis outage.
+    """
+
+    poll_s = 2.0
 
     def __init__(self, jobs: RiskJobStore, settings: Settings, celery: Any, job: JobRecord) -> None:
         self.jobs, self.repo, self.celery, self.job = jobs, _repo(settings), celery, job
         self.stale_after_s = settings.riskmap.stale_after_s
         self.seq = job.seq
+        self.wakeups = ChannelWake(settings.redis.url, job_channel(JobKind.RISKMAP, job.job_id))
+
+    def subscribe(self, wake: Callable[[], None]) -> None:
+        self.wakeups.start(wake)
+
+    def unsubscribe(self) -> None:
+        self.wakeups.stop()
 
     async def snapshot(self) -> dict[str, Any]:
         current = await run_in_threadpool(_resource, self.job, self.repo)
