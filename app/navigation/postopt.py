@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from app.navigation.grid import _segment_cost_kernel
+from app.navigation.grid.costs import _segment_cost_kernel
 
 __all__ = ["post_optimise", "simplify_collinear"]
 

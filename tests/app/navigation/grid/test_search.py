@@ -127,7 +127,7 @@ def test_deadline_raises_timeout() -> None:
 
 def test_heap_breaks_f_ties_toward_lower_risk_cost() -> None:
     """Alg. 1, l. 6-7: among equal f, the node with the lower r_c comes out first (unit test of the heap)."""
-    from app.navigation.grid import _sift_down, _sift_up
+    from app.navigation.grid.search import _sift_down, _sift_up
 
     rng = np.random.default_rng(0)
     n = 200
