@@ -1,34 +1,25 @@
-"""Risk-map requests: the public schema, their validation (every error names its field) and the content
-hash that makes a submission idempotent.
-
-A request names an area (WGS84 bbox, or a GeoJSON polygon in any CRS PROJ knows), a cell size, an
-aircraft (an id of Table 3.2 or a user-defined aircraft), the altitude distribution, the wind, the
-required coverage c* of (3.16), the sources of the layers and the model parameters. The server reads
-only named datasets of the carried data folder or documents sent inline; local file paths are accepted
-only from the CLI (``allow_paths=True``).
-
-:func:`validate_request` turns a JSON body into a :class:`RiskMapSpec` (the validated objects and the
-canonical request) or raises :class:`~app.navigator.maps.exceptions.InvalidJobRequest`. The job id is
-:func:`request_key` of the canonical request: the same inputs give the same id.
+"""Validation of a risk-map request against its limits and the carried data (every error names its field),
+and the content hash that makes a submission idempotent (:func:`request_key`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import pyproj
 import shapely
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import ValidationError
 from shapely.geometry import mapping
 from shapely.geometry.base import BaseGeometry
 
 from app.navigator.maps.exceptions import InvalidJobRequest
+from app.navigator.maps.schema.datasets import DATASETS
+from app.navigator.maps.schema.models import AreaIn, PopulationIn, RiskMapRequestIn
 from app.riskmap import (
     Aircraft,
     MapGeometry,
@@ -41,181 +32,23 @@ from app.riskmap import (
     get_aircraft,
 )
 
-__all__ = [
-    "DATASETS",
-    "MODEL_VERSION",
-    "JobLimits",
-    "PopulationIn",
-    "RiskMapRequestIn",
-    "RiskMapSpec",
-    "request_key",
-    "validate_request",
-    "with_population",
-]
+__all__ = ["MODEL_VERSION", "JobLimits", "RiskMapSpec", "request_key", "validate_request", "with_population"]
+
 
 MODEL_VERSION = "cloudnav-riskmap/1"
 """Salt of the content hash: bump it when the physics changes so old results are not reused."""
 
-#: Named datasets of the carried data folder (:mod:`app.resources`): name -> (kind, relative path).
-DATASETS: Mapping[str, tuple[str, str]] = {
-    "helsinki_osm": ("osm_pbf", "osm/Helsinki.osm.pbf"),
-    "helsinki_osm_geojson": ("osm_geojson", "osm/helsinki_geojson"),
-    "milan_istat2021": ("census", "population/milan_istat2021_500m.geojson"),
-    "burundi_worldpop": ("raster", "population/burundi_worldpop.tif"),
-    "interuss_ed269_sample": ("ed269", "geozones/interuss_cis_source_sample_ed269.json"),
-    "helsinki_demo_zones": ("demo_zones", "helsinki"),
-    "milan_demo_zones": ("demo_zones", "milan"),
-}
-
 
 @dataclass(frozen=True)
 class JobLimits:
-    """Limits of a request (422 above them). From ``CLOUDNAV_RISKMAP_MAX_CELLS``,
-    ``CLOUDNAV_RISKMAP_MAX_AREA_KM2`` and ``CLOUDNAV_RISKMAP_MAX_SAMPLES`` by :meth:`from_env`."""
+    """Limits of a request (422 above them). The deployment's values come from the settings
+    (``settings.riskmap.limits()``, :mod:`app.settings`)."""
 
     max_cells: int = 4_000_000
     max_area_m2: float = 400e6
     max_samples: int = 1_000_000
 
-    @classmethod
-    def from_env(cls, env: Mapping[str, str] | None = None) -> JobLimits:
-        e = os.environ if env is None else env
-        d = cls()
-        return cls(
-            max_cells=int(e.get("CLOUDNAV_RISKMAP_MAX_CELLS", d.max_cells)),
-            max_area_m2=float(e.get("CLOUDNAV_RISKMAP_MAX_AREA_KM2", d.max_area_m2 / 1e6)) * 1e6,
-            max_samples=int(e.get("CLOUDNAV_RISKMAP_MAX_SAMPLES", d.max_samples)),
-        )
 
-
-# ------------------------------------------------------------------------------------ public schema
-class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class NormalIn(_In):
-    """A normal distribution N(mean, std)."""
-
-    mean: float
-    std: float = Field(default=0.0, ge=0)
-
-
-class AreaIn(_In):
-    """Exactly one of ``bbox`` ([min_lon, min_lat, max_lon, max_lat], WGS84) or ``polygon`` (a GeoJSON
-    Polygon/MultiPolygon geometry or Feature; a legacy ``crs`` member selects its CRS, default WGS84).
-    Cells outside a polygon are forbidden."""
-
-    bbox: list[float] | None = Field(default=None, min_length=4, max_length=4)
-    polygon: dict[str, Any] | None = None
-
-    @model_validator(mode="after")
-    def _one(self) -> AreaIn:
-        if (self.bbox is None) == (self.polygon is None):
-            raise ValueError("give exactly one of bbox or polygon")
-        return self
-
-
-class WindIn(_In):
-    """Wind speed and the NED direction it blows towards (0 = north, pi/2 = east), §3.3.5."""
-
-    speed_mps: NormalIn = Field(default_factory=lambda: NormalIn(mean=5.0, std=1.0))
-    direction_rad: NormalIn = Field(default_factory=lambda: NormalIn(mean=-0.52, std=0.0))
-
-
-class PopulationIn(_In):
-    """Population layer D: ``census`` (dataset or inline GeoJSON grid with a people count per cell),
-    ``osm_buildings`` (dasymetric from OSM buildings: dataset), ``raster`` (people per pixel GeoTIFF:
-    dataset), ``uniform`` (``density_ppl_per_m2``). ``hour``: local hour of day (time-varying
-    population, §3.2.2)."""
-
-    kind: Literal["census", "osm_buildings", "raster", "uniform"]
-    dataset: str | None = None
-    geojson: dict[str, Any] | None = None
-    path: str | None = None
-    field: str = "population"
-    density_ppl_per_m2: float | None = Field(default=None, ge=0)
-    hour: float | None = Field(default=None, ge=0, lt=24)
-
-
-class BuildingsIn(_In):
-    """Obstacles O and sheltering S: ``osm`` (dataset or path: heights and Table 3.1 sheltering) or
-    ``none`` (no obstacles, uniform ``sheltering``, 2.5 = no information, §3.4.1)."""
-
-    kind: Literal["osm", "none"] = "none"
-    dataset: str | None = None
-    path: str | None = None
-    sheltering: float = Field(default=2.5, ge=0, le=10)
-
-
-class ZoneSourceIn(_In):
-    """No-fly zones F with their vertical limits: ``geojson`` (inline ``document``: polygons with
-    optional ``lower_m``/``upper_m``), ``ed269`` (inline EUROCAE ED-269 ``document``, or dataset),
-    ``demo`` (a dataset of fictitious zones)."""
-
-    kind: Literal["geojson", "ed269", "demo"]
-    document: dict[str, Any] | None = None
-    dataset: str | None = None
-    path: str | None = None
-
-
-class CoverageIn(_In):
-    """Coverage C: ``antennas`` (log-distance model of antenna sites on a grid of ``spacing_m``) or
-    ``uniform`` (``value`` in [0, 10])."""
-
-    kind: Literal["antennas", "uniform"] = "antennas"
-    spacing_m: float = Field(default=1200.0, gt=0)
-    value: float = Field(default=10.0, ge=0, le=10)
-
-
-class SourcesIn(_In):
-    population: PopulationIn = Field(
-        default_factory=lambda: PopulationIn(kind="uniform", density_ppl_per_m2=0.0)
-    )
-    buildings: BuildingsIn = Field(default_factory=BuildingsIn)
-    no_fly: list[ZoneSourceIn] = Field(default_factory=list)
-    coverage: CoverageIn = Field(default_factory=CoverageIn)
-
-
-class ParamsIn(_In):
-    """Model parameters (RiskParams) and the seed of the Monte Carlo."""
-
-    n_samples: int = Field(default=100_000, ge=100)
-    seed: int = Field(default=0, ge=0)
-    person_radius_m: float = Field(default=0.25, gt=0)
-    person_height_m: float = Field(default=1.75, gt=0)
-    alpha_j: float = Field(default=1e6, gt=0)
-    beta_j: float = Field(default=34.0, gt=0)
-    max_kernel_radius_m: float | None = Field(default=None, ge=0)
-    events: list[Literal["ballistic", "glide", "parachute", "flyaway"]] = Field(
-        default_factory=lambda: ["ballistic", "glide", "parachute", "flyaway"]  # type: ignore[arg-type]
-    )
-
-
-class RiskMapRequestIn(_In):
-    """``POST /api/v1/riskmaps``: what to assess. ``label`` is for people and does not change the map."""
-
-    area: AreaIn
-    cell_size_m: float = Field(default=10.0, gt=0)
-    aircraft: str | dict[str, Any]
-    altitude_m: NormalIn = Field(default_factory=lambda: NormalIn(mean=50.0, std=5.0))
-    wind: WindIn = Field(default_factory=WindIn)
-    required_coverage: float = Field(default=4.0, ge=0, le=10)
-    sources: SourcesIn = Field(default_factory=SourcesIn)
-    params: ParamsIn = Field(default_factory=ParamsIn)
-    label: str = Field(default="", max_length=200)
-    base_version: str | None = Field(
-        default=None, description="the version this one updates (its differential map (4.10) is recorded)"
-    )
-
-    @field_validator("aircraft")
-    @classmethod
-    def _aircraft_not_empty(cls, v: str | dict[str, Any]) -> str | dict[str, Any]:
-        if isinstance(v, str) and not v.strip():
-            raise ValueError("must be an aircraft id or an aircraft object")
-        return v
-
-
-# ------------------------------------------------------------------------------------ validation
 @dataclass(frozen=True)
 class RiskMapSpec:
     """A validated request: the objects the assessment needs and the canonical request (JSON)."""

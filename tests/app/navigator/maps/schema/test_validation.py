@@ -1,4 +1,5 @@
-"""Request validation (every bad input names its field), limits, and the idempotency key."""
+"""Request validation (app.navigator.maps.schema.validation): every bad input names its field, limits, the
+idempotency key."""
 
 from __future__ import annotations
 
@@ -30,8 +31,7 @@ def test_limits_are_configurable():
     with pytest.raises(InvalidJobRequest) as ei:
         validate_request(SMALL, JobLimits(max_cells=n - 1))
     assert ei.value.field == "area.cell_count"
-    lim = JobLimits.from_env({"CLOUDNAV_RISKMAP_MAX_AREA_KM2": "0.1", "CLOUDNAV_RISKMAP_MAX_SAMPLES": "1000"})
-    assert lim.max_area_m2 == pytest.approx(1e5)
+    lim = JobLimits(max_area_m2=0.1e6, max_samples=1000)
     with pytest.raises(InvalidJobRequest) as ei:
         validate_request(SMALL, lim)
     assert ei.value.field == "params.n_samples"
