@@ -5,7 +5,7 @@ out paths (the cloud's dynamic planner, its replan-from-scratch baseline, a stra
 path) called every ``plan_every`` world steps, the :class:`~agents.ground_robot.follower.PathNavigator`
 called every ``control_every`` world steps, the velocity manager's safety stop and the recovery
 sequence. Used by the closed-loop tests and by ``bench/crowd.py``; the metrics are the CrowdNav /
-HuNavSim ones (SPEC §5).
+HuNavSim ones.
 
 The global planner is anything with ``step(scan_points_xy_m, people, robot_pose, now_s)`` returning an
 object with ``path_or_partial_xy_m`` (the interface of ``app.navigation.crowd.DynamicPlanner``), so

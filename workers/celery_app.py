@@ -105,7 +105,7 @@ def retrying(task: Any, run: Callable[..., T], *args: Any) -> T:
 
 def create_celery(settings: Settings) -> CloudNavCelery:
     """A Celery app on the settings' Redis, with late acks so a killed worker's job is redelivered."""
-    # unacked messages of a killed worker come back after the visibility timeout (risk-map jobs, issue 3)
+    # unacked messages of a killed worker come back after the visibility timeout
     visibility_s = settings.celery.visibility_timeout_s
     transport: dict[str, Any] = {"visibility_timeout": visibility_s}
     if visibility_s < 600:  # sweep for abandoned messages often enough to matter

@@ -1,4 +1,4 @@
-"""The robot's lights (Courier, SPEC §5): turn signals before sharp bends, all blinking when rotating in
+"""The robot's lights (Courier): turn signals before sharp bends, all blinking when rotating in
 place, stop lights when braking, hazard when blocked. Pure.
 
 Rules, in priority order:

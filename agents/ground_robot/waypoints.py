@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class FollowerLimits:
-    """Speed limits (SPEC §5: v <= 0.4 m/s, w <= 0.5 rad/s) and the arrival tolerance."""
+    """Speed limits (v <= 0.4 m/s, w <= 0.5 rad/s by default) and the arrival tolerance."""
 
     v_max_mps: float = 0.4
     w_max_radps: float = 0.5

@@ -1,4 +1,4 @@
-"""On-board contingency when the cloud is lost (thesis §2.2.2, SPEC §4): pure decision logic.
+"""On-board contingency when the cloud is lost (thesis §2.2.2): pure decision logic.
 
 After the link has been ``disconnected`` for ``timeout_s`` while the vehicle is airborne, the agent runs
 the configured action once for that outage: ``continue`` (keep flying the uploaded mission), ``hold``,
