@@ -16,11 +16,12 @@ import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
 
-from cloudnav.services import free_port, redis_answers, start_embedded_redis
+from cloudnav.services import free_port
 from sim.netem import LinkEmulator
 
 TOKEN = "cn_integration-operator-token-000000000000"
@@ -249,16 +250,41 @@ class System:
         self.http.close()
 
 
-@pytest.fixture(scope="session")
-def redis_url(tmp_path_factory):
-    url = os.environ.get("CLOUDNAV_TEST_REDIS_URL", "redis://127.0.0.1:6379/13")
-    if redis_answers(url):
-        yield url
-        return
-    proc, url = start_embedded_redis(tmp_path_factory.mktemp("redis"))
-    yield url
-    proc.terminate()
-    proc.wait(timeout=5)
+#: Debian's chromium (never ``playwright install``), with the flags this closed network needs
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@contextmanager
+def chromium(*extra_args: str) -> Iterator[Any]:
+    """A headless Debian chromium driven by Playwright; closed on exit."""
+    if not os.path.exists(CHROMIUM):
+        pytest.fail("Debian chromium is not installed at /usr/bin/chromium (make test installs it)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=[*CHROMIUM_ARGS, *extra_args],
+                                     timeout=30_000)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@pytest.fixture
+def page() -> Iterator[Any]:
+    """A desktop-sized page (1400 x 900) in a fresh chromium."""
+    with chromium() as browser:
+        yield browser.new_page(viewport={"width": 1400, "height": 900})
 
 
 @contextmanager

@@ -23,23 +23,12 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration.conftest import TOKEN, wait_until
+from tests.integration.conftest import TOKEN, chromium, wait_until
 
 WEB = Path(__file__).resolve().parents[2] / "web"
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    # a response handed over by Playwright (how the tests add a CSP header) has no IP address, so Chromium
-    # would treat the page as public and block its WebSocket to 127.0.0.1 (Local Network Access)
-    "--disable-features=LocalNetworkAccessChecks",
-]
+# a response handed over by Playwright (how the tests add a CSP header) has no IP address, so Chromium
+# would treat the page as public and block its WebSocket to 127.0.0.1 (Local Network Access)
+NO_LNA = "--disable-features=LocalNetworkAccessChecks"
 XSS = '<img src=x onerror="window.__xss=1">'
 PAGES = ["dashboard", "robots", "plans", "riskmap"]
 PAGES_MAP = {
@@ -114,16 +103,8 @@ def test_web_files_write_no_html_and_have_no_inline_script():
 # ------------------------------------------------------------------------------------ browser side
 @pytest.fixture(scope="module")
 def browser():
-    if not os.path.exists(CHROMIUM):
-        pytest.fail("Debian chromium is not installed at /usr/bin/chromium (make test installs it)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, timeout=30_000)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium(NO_LNA) as b:
+        yield b
 
 
 @pytest.fixture

@@ -174,45 +174,32 @@ def test_repair_422_and_404(system, maps, planned):
 
 
 @pytest.mark.browser
-def test_plans_view_draws_the_paths_and_the_profile(system, maps, planned, tmp_path):
-    chromium = "/usr/bin/chromium"
-    if not os.path.exists(chromium):
-        pytest.fail("Debian chromium is not installed at /usr/bin/chromium")
-    from playwright.sync_api import sync_playwright
-
-    from tests.integration.test_dashboard import ARGS
-
+def test_plans_view_draws_the_paths_and_the_profile(system, maps, planned, tmp_path, page):
     requests: list[str] = []
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=chromium, args=ARGS, timeout=30_000)
-        try:
-            page = browser.new_page(viewport={"width": 1400, "height": 900})
-            page.on("request", lambda r: requests.append(r.url))
-            page.goto(f"{system.base_url}/plans/#token={TOKEN}&plan={planned['id']}")
-            page.wait_for_function(
-                "() => JSON.parse(document.getElementById('plan-map').dataset.paths || '[]').length >= 2",
-                timeout=20_000)
-            paths = json.loads(page.locator("#plan-map").get_attribute("data-paths"))
-            kinds = {p["kind"] for p in paths}
-            assert {"offline", "repaired", "from_scratch"} <= kinds, kinds
-            off = next(p for p in paths if p["kind"] == "offline")
-            assert off["points"] == len(planned["result"]["waypoints_cells"])
-            prof = json.loads(page.locator("#profile").get_attribute("data-series"))
-            assert prof["elos_per_h"] == 1e-6 and prof["points"] > 2
-            table = page.locator("#metrics-table").inner_text()
-            assert "length" in table.lower() and f"{planned['result']['metrics']['length_m']:.1f}" in table
-            shot = page.locator("#plan-map").screenshot(path=str(tmp_path / "plan.png"))
-            page.screenshot(path=os.environ.get("CLOUDNAV_PLANS_SCREENSHOT", str(tmp_path / "page.png")))
-            # the paths are drawn over the map: the pixels under the offline path's first leg are white
-            from io import BytesIO
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(f"{system.base_url}/plans/#token={TOKEN}&plan={planned['id']}")
+    page.wait_for_function(
+        "() => JSON.parse(document.getElementById('plan-map').dataset.paths || '[]').length >= 2",
+        timeout=20_000)
+    paths = json.loads(page.locator("#plan-map").get_attribute("data-paths"))
+    kinds = {p["kind"] for p in paths}
+    assert {"offline", "repaired", "from_scratch"} <= kinds, kinds
+    off = next(p for p in paths if p["kind"] == "offline")
+    assert off["points"] == len(planned["result"]["waypoints_cells"])
+    prof = json.loads(page.locator("#profile").get_attribute("data-series"))
+    assert prof["elos_per_h"] == 1e-6 and prof["points"] > 2
+    table = page.locator("#metrics-table").inner_text()
+    assert "length" in table.lower() and f"{planned['result']['metrics']['length_m']:.1f}" in table
+    shot = page.locator("#plan-map").screenshot(path=str(tmp_path / "plan.png"))
+    page.screenshot(path=os.environ.get("CLOUDNAV_PLANS_SCREENSHOT", str(tmp_path / "page.png")))
+    # the paths are drawn over the map: the pixels under the offline path's first leg are white
+    from io import BytesIO
 
-            from PIL import Image
+    from PIL import Image
 
-            img = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).astype(int)
-            white = np.all(img > 235, axis=-1)
-            assert white.sum() > 100, "no offline (white) path pixels on the map"
-        finally:
-            browser.close()
+    img = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).astype(int)
+    white = np.all(img > 235, axis=-1)
+    assert white.sum() > 100, "no offline (white) path pixels on the map"
     # nothing was loaded from outside this server (no CDN); blob: URLs are images fetched from it
     assert all(u.startswith((system.base_url, f"blob:{system.base_url}")) for u in requests), requests
 

@@ -9,7 +9,6 @@ not depend on the on-board agent's features.
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 
@@ -351,71 +350,49 @@ def test_goal_reaches_the_robot_and_stays_valid_while_a_person_crosses_then_stop
     )
 
 
-pytest_browser = pytest.mark.browser
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 @pytest.mark.browser
-def test_robot_page_shows_path_scan_and_sends_goal_and_stop(system, nav, office):
-    if not os.path.exists(CHROMIUM):
-        pytest.fail("Debian chromium is not installed at /usr/bin/chromium")
-    from playwright.sync_api import sync_playwright
-
+def test_robot_page_shows_path_scan_and_sends_goal_and_stop(system, nav, office, page):
     _grid, _space, _start, goal = office
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, timeout=30_000)
-        try:
-            page = browser.new_page(viewport={"width": 1400, "height": 900})
-            requests: list[str] = []
-            page.on("request", lambda r: requests.append(r.url))
-            page.goto(f"{system.base_url}/robots/?robot=navtest-1#token={TOKEN}")
-            page.wait_for_selector('[data-testid="stream-state"]:has-text("live")', timeout=15_000)
-            page.wait_for_function(
-                "() => document.getElementById('robot-map').dataset.mapLoaded === '1' && "
-                "+document.getElementById('robot-map').dataset.scanPoints > 10",
-                timeout=15_000,
-            )
-            # click on the goal: the page converts to map metres and posts it
-            u, v = page.evaluate(f"() => window.robotsView.toPx({goal[0]}, {goal[1]})")
-            box = page.locator("#robot-map").bounding_box()
-            w = page.evaluate("() => document.getElementById('robot-map').width")
-            sc = box["width"] / w
-            page.mouse.click(box["x"] + u * sc, box["y"] + v * sc)
-            page.wait_for_function(
-                "() => document.getElementById('robot-map').dataset.lastGoalStatus === '202'", timeout=10_000
-            )
-            page.wait_for_function(
-                "() => document.getElementById('robot-map').dataset.pathStatus === 'active' && "
-                "+document.getElementById('robot-map').dataset.pathPoints > 20",
-                timeout=15_000,
-            )
-            shown_id = page.locator("#robot-map").get_attribute("data-path-id")
-            # the page (WebSocket) and the robot (Zenoh) are told by different transports: the robot may
-            # hear of the shown path a moment after the page
-            def robot_has_it() -> bool:
-                with nav.lock:
-                    return shown_id in {m.path_id for _, m in nav.paths}
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(f"{system.base_url}/robots/?robot=navtest-1#token={TOKEN}")
+    page.wait_for_selector('[data-testid="stream-state"]:has-text("live")', timeout=15_000)
+    page.wait_for_function(
+        "() => document.getElementById('robot-map').dataset.mapLoaded === '1' && "
+        "+document.getElementById('robot-map').dataset.scanPoints > 10",
+        timeout=15_000,
+    )
+    # click on the goal: the page converts to map metres and posts it
+    u, v = page.evaluate(f"() => window.robotsView.toPx({goal[0]}, {goal[1]})")
+    box = page.locator("#robot-map").bounding_box()
+    w = page.evaluate("() => document.getElementById('robot-map').width")
+    sc = box["width"] / w
+    page.mouse.click(box["x"] + u * sc, box["y"] + v * sc)
+    page.wait_for_function(
+        "() => document.getElementById('robot-map').dataset.lastGoalStatus === '202'", timeout=10_000
+    )
+    page.wait_for_function(
+        "() => document.getElementById('robot-map').dataset.pathStatus === 'active' && "
+        "+document.getElementById('robot-map').dataset.pathPoints > 20",
+        timeout=15_000,
+    )
+    shown_id = page.locator("#robot-map").get_attribute("data-path-id")
+    # the page (WebSocket) and the robot (Zenoh) are told by different transports: the robot may
+    # hear of the shown path a moment after the page
+    def robot_has_it() -> bool:
+        with nav.lock:
+            return shown_id in {m.path_id for _, m in nav.paths}
 
-            wait_until(robot_has_it, 5, 0.05, f"the robot receives the path the page shows ({shown_id})")
-            ng = system.http.get("/api/v1/robots/navtest-1/nav").json()["goal"]["goal"]
-            assert math.hypot(ng["x_m"] - goal[0], ng["y_m"] - goal[1]) < 0.2  # the click landed on the goal
-            page.click('[data-testid="stop"]')
-            page.wait_for_function(
-                "() => document.getElementById('robot-map').dataset.pathStatus === 'cancelled'",
-                timeout=10_000,
-            )
-            assert all(u.startswith(system.base_url) or u.startswith("ws://127.0.0.1") for u in requests), (
-                requests
-            )
-        finally:
-            browser.close()
+    wait_until(robot_has_it, 5, 0.05, f"the robot receives the path the page shows ({shown_id})")
+    ng = system.http.get("/api/v1/robots/navtest-1/nav").json()["goal"]["goal"]
+    assert math.hypot(ng["x_m"] - goal[0], ng["y_m"] - goal[1]) < 0.2  # the click landed on the goal
+    page.click('[data-testid="stop"]')
+    page.wait_for_function(
+        "() => document.getElementById('robot-map').dataset.pathStatus === 'cancelled'",
+        timeout=10_000,
+    )
+    assert all(u.startswith(system.base_url) or u.startswith("ws://127.0.0.1") for u in requests), (
+        requests
+    )
