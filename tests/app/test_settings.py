@@ -166,8 +166,6 @@ def test_no_module_reads_the_environment_at_import():
 
 def test_only_the_settings_module_and_the_entry_points_read_the_environment():
     allowed = {"app/settings.py", "cloudnav/cli.py", "workers/celery_app.py"}
-    # JobLimits.from_env: no caller left (they use settings.riskmap.limits()); its owner removes it
-    allowed.add("app/navigator/maps/schema.py")
     pattern = re.compile(r"os\.environ|os\.getenv|getenv\(")
     offenders = []
     for top in ("app", "workers"):
