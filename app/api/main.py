@@ -17,7 +17,7 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.api.auth import Role, authenticate, issue_token
+from app.api.auth import Role, hash_token, issue_token
 from app.api.errors import EXCEPTION_HANDLERS
 from app.api.metrics import Metrics
 from app.api.routes import agents, fleet, plans, riskmaps, robot_nav, system
@@ -50,12 +50,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         store = Store(settings.resolved_database_url())
         store.create_schema()
-        if settings.bootstrap_token and authenticate(store, settings.bootstrap_token) is None:
+        token = settings.bootstrap_token
+        bootstrap_row = store.find_token(hash_token(token)) if token else None
+        if bootstrap_row is not None and bootstrap_row.revoked:
+            # a revoked token stays revoked: re-activating it is never implicit (issue a new one instead)
+            log.warning(
+                "THE BOOTSTRAP TOKEN (CLOUDNAV_BOOTSTRAP_TOKEN, token id %s) IS REVOKED: it stays revoked "
+                "and the API starts without it; use another operator token or set a new bootstrap token",
+                bootstrap_row.token_id,
+            )
+        elif token and bootstrap_row is None:
             # the token printed by this `cloudnav up` replaces the one of the previous run
             for old in store.list_tokens():
                 if old.name == BOOTSTRAP_NAME and not old.revoked:
                     store.revoke_token(old.token_id)
-            issue_token(store, BOOTSTRAP_NAME, Role.OPERATOR, token=settings.bootstrap_token)
+            issue_token(store, BOOTSTRAP_NAME, Role.OPERATOR, token=token)
         fleet_service = FleetService(settings, store)
         fleet_service.start()
         app.state.settings = settings
