@@ -116,9 +116,21 @@ def list_tokens(store: StoreDep, _: Admin) -> list[TokenPublic]:
 
 
 @router.delete("/api/v1/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
-               responses={204: {"description": "Revoked"}, **error_responses(401, 403, 404, 422)},
-               tags=["auth"], summary="Revoke a token: it is refused at once")
-def revoke_token(token_id: str, store: StoreDep, _: Admin) -> Response:
-    if not store.revoke_token(token_id):
+               responses={204: {"description": "Revoked"}, **error_responses(401, 403, 404, 409, 422)},
+               tags=["auth"], summary="Revoke a token: it is refused at once (never the last operator token)")
+def revoke_token(token_id: str, store: StoreDep, principal: Admin) -> Response:
+    tokens = store.list_tokens()
+    target = next((t for t in tokens if t.token_id == token_id), None)
+    if target is None:
         raise ApiError(404, "token_not_found", f"no token with id '{token_id}'")
+    operators = [t for t in tokens if t.role == Role.OPERATOR.value and not t.revoked]
+    if target in operators and len(operators) == 1:  # one's own token too: only while another remains
+        own = " (your own)" if target.token_id == principal.token_id else ""
+        raise ApiError(
+            409,
+            "last_operator_token",
+            f"token '{token_id}'{own} is the last active operator token: create another operator token first",
+            reason="the last active operator token cannot be revoked: no one could manage tokens after it",
+        )
+    store.revoke_token(token_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

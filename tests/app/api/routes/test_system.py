@@ -35,3 +35,23 @@ def test_a_revoked_bootstrap_token_stays_revoked_and_the_api_starts_again(tmp_pa
         assert [t["revoked"] for t in rows if t["name"] == "bootstrap operator"] == [True]
     warnings = [rec.getMessage() for rec in caplog.records if rec.levelno >= logging.WARNING]
     assert any("BOOTSTRAP TOKEN" in m and "IS REVOKED" in m for m in warnings)
+
+
+def test_the_last_active_operator_token_cannot_be_revoked(client):
+    own = _bootstrap_id(client, OPERATOR)
+    r = client.delete(f"/api/v1/tokens/{own}", headers=bearer())  # its own, and the only operator token
+    assert r.status_code == 409
+    error = r.json()["error"]
+    assert error["code"] == "last_operator_token" and "last active operator token" in error["reason"]
+    assert client.get("/api/v1/vehicles", headers=bearer()).status_code == 200  # still valid
+
+    viewer_id = next(t["token_id"] for t in client.get("/api/v1/tokens", headers=bearer()).json()
+                     if t["name"] == "test viewer")
+    assert client.delete(f"/api/v1/tokens/{viewer_id}", headers=bearer()).status_code == 204  # a viewer
+
+    other, other_id = _new_operator(client)
+    assert client.delete(f"/api/v1/tokens/{own}", headers=bearer()).status_code == 204  # another remains
+    assert client.get("/api/v1/vehicles", headers=bearer()).status_code == 401
+    r = client.delete(f"/api/v1/tokens/{other_id}", headers=bearer(other))  # now that one is the last
+    assert r.status_code == 409 and r.json()["error"]["code"] == "last_operator_token"
+    assert client.delete("/api/v1/tokens/nope", headers=bearer(other)).status_code == 404
