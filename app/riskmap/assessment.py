@@ -24,6 +24,7 @@ from app.riskmap.correlate import FFTCorrelator, correlate_direct
 from app.riskmap.descent import (
     AIR_DENSITY_KGPM3,
     GRAVITY_MPS2,
+    MAX_ALTITUDE_M,
     ImpactSamples,
     SamplingSettings,
     sample_ballistic,
@@ -205,6 +206,18 @@ class MissionProfile:
                 raise InvalidMission(f"{name}.std", "must be >= 0")
         if self.altitude_m.mean <= 0:
             raise InvalidMission("altitude_m.mean", "must be > 0")
+        if self.altitude_m.mean > MAX_ALTITUDE_M:
+            raise InvalidMission(
+                "altitude_m.mean",
+                f"must be <= {MAX_ALTITUDE_M:g} m, the highest altitude the descent models support "
+                f"(sea-level air density), got {self.altitude_m.mean:g}",
+            )
+        if self.altitude_m.mean + 3.0 * self.altitude_m.std > MAX_ALTITUDE_M:
+            raise InvalidMission(
+                "altitude_m.std",
+                f"mean + 3 std must be <= {MAX_ALTITUDE_M:g} m, the highest altitude the descent models "
+                f"support (sea-level air density), got {self.altitude_m.mean + 3.0 * self.altitude_m.std:g}",
+            )
         if self.wind_speed_mps.mean < 0:
             raise InvalidMission("wind_speed_mps.mean", "must be >= 0")
         if not (math.isfinite(self.required_coverage) and 0 <= self.required_coverage <= 10):

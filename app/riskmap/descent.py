@@ -34,10 +34,16 @@ FloatArray = NDArray[np.float64]
 
 GRAVITY_MPS2 = 9.81
 AIR_DENSITY_KGPM3 = 1.225
+# Highest altitude above ground the descent models support. They hold the air density at its
+# sea-level value; in the ISA atmosphere it is 18 % lower at 2000 m, so the terminal velocity is
+# ~10 % higher there, the order of the closed form's own error against the exact ODE (~9 %). The
+# closed form itself stays finite at any altitude.
+MAX_ALTITUDE_M = 2000.0
 
 __all__ = [
     "AIR_DENSITY_KGPM3",
     "GRAVITY_MPS2",
+    "MAX_ALTITUDE_M",
     "BallisticImpact",
     "BallisticState",
     "ImpactSamples",
@@ -172,9 +178,11 @@ class _Closed:
         return np.asarray(num / den)
 
     def t_drop(self, y: FloatArray, hd: FloatArray, gd: FloatArray) -> FloatArray:
-        # Gam/g (arccosh(exp(c y / m + Gd)) - Hd), with arccosh(e^z) = asinh(sqrt(expm1(2 z)))
-        z = y / self.mc + gd
-        return np.asarray(self.gam / self.g * (np.arcsinh(np.sqrt(np.expm1(2.0 * z))) - hd))
+        # Gam/g (arccosh(exp(c y / m + Gd)) - Hd), with arccosh(e^z) for z >= 0 written as
+        # z + log1p(sqrt(-expm1(-2 z))): finite for every z (exp(2 z) overflowed beyond z ~ 355)
+        # and without cancellation near z = 0, where it tends to sqrt(2 z)
+        z = np.maximum(y / self.mc + gd, 0.0)
+        return np.asarray(self.gam / self.g * (_arccosh_exp(z) - hd))
 
     def vy_up(self, t: FloatArray, hu: FloatArray) -> FloatArray:
         return np.asarray(self.gam * np.tan(self.g * t / self.gam + hu))
@@ -186,7 +194,8 @@ class _Closed:
         return np.asarray(vx / (1.0 + t * vx / self.mc))
 
     def vx_after(self, t: FloatArray, vx: FloatArray, hd: FloatArray, gd: FloatArray) -> FloatArray:
-        return np.asarray(vx * np.exp(gd) / np.cosh(self.g * t / self.gam + hd))
+        # vx e^Gd / cosh(u), through log cosh so that a long fall gives 0 without overflowing cosh
+        return np.asarray(vx * np.exp(gd - _log_cosh(self.g * t / self.gam + hd)))
 
     def x_before(self, t: FloatArray, vx: FloatArray) -> FloatArray:
         return np.asarray(self.mc * np.log1p(vx * t / self.mc))
@@ -196,7 +205,12 @@ class _Closed:
     ) -> FloatArray:
         u = self.g * t / self.gam + hd
         return np.asarray(
-            vx * np.exp(gd) * self.gam / self.g * (np.arctan(np.sinh(u)) - np.arcsin(vy / self.gam))
+            # arctan(sinh(u)) = 2 arctan(tanh(u / 2)) (the Gudermannian), finite for large u
+            vx
+            * np.exp(gd)
+            * self.gam
+            / self.g
+            * (2.0 * np.arctan(np.tanh(0.5 * u)) - np.arcsin(vy / self.gam))
         )
 
     def y_up(self, t: FloatArray, hu: FloatArray, gu: FloatArray) -> FloatArray:
@@ -204,6 +218,11 @@ class _Closed:
 
     def y_down(self, t: FloatArray, hd: FloatArray, gd: FloatArray) -> FloatArray:
         return np.asarray(self.mc * (_log_cosh(self.g * t / self.gam + hd) - gd))
+
+
+def _arccosh_exp(z: FloatArray) -> FloatArray:
+    """``arccosh(exp(z))`` for ``z >= 0``, finite for every finite z (log-sum-exp form)."""
+    return np.asarray(z + np.log1p(np.sqrt(-np.expm1(-2.0 * z))))
 
 
 def _log_cosh(u: FloatArray) -> FloatArray:

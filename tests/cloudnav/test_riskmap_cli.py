@@ -55,6 +55,9 @@ def test_cli_errors_name_the_field(tmp_path):
     assert r.returncode == 2 and "aircraft: unknown aircraft 'zeppelin'" in r.stderr
     r = run(*ARGS, "--altitude", "-5", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "altitude_m.mean" in r.stderr
+    r = run(*ARGS, "--altitude", "5000", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "altitude_m.mean: must be <= 2000 m" in r.stderr
+    assert "Traceback" not in r.stderr
     r = run("--bbox", "1,2,3", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "--bbox" in r.stderr
     assert not (tmp_path / "x").exists()

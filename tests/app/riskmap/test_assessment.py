@@ -283,6 +283,13 @@ def test_invalid_mission_and_params():
     with pytest.raises(InvalidMission) as e1:
         MissionProfile(altitude_m=Normal(-5.0, 1.0))
     assert e1.value.field == "altitude_m.mean"
+    with pytest.raises(InvalidMission, match="highest altitude the descent models support") as e6:
+        MissionProfile(altitude_m=Normal(2500.0, 0.0))
+    assert e6.value.field == "altitude_m.mean"
+    with pytest.raises(InvalidMission) as e7:
+        MissionProfile(altitude_m=Normal(1990.0, 10.0))  # mean + 3 std above the bound
+    assert e7.value.field == "altitude_m.std"
+    MissionProfile(altitude_m=Normal(1970.0, 10.0))
     with pytest.raises(InvalidMission) as e2:
         MissionProfile(required_coverage=11.0)
     assert e2.value.field == "required_coverage"

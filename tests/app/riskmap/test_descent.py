@@ -94,6 +94,59 @@ def test_matches_live_casex_over_catalogue_grid():
     assert float(rel.max()) < 0.01
 
 
+def test_drop_time_stays_finite_where_casex_does_and_beyond():
+    """0.25 kg, A 0.3 m^2, Cd 1.3 from 500 m: casex's 156.27 s (exp(2 z) overflowed to inf here)."""
+    c = drag_constant_kgpm(0.3, 1.3)
+    imp = ballistic_descent(0.25, c, 500.0, 0.0)
+    assert float(imp.time_s) == pytest.approx(156.2717548596592, rel=1e-12)
+    # no overflow anywhere, far above where casex itself gives inf
+    with np.errstate(over="raise", invalid="raise", divide="raise"):
+        far = ballistic_descent(0.25, c, np.array([500.0, 2000.0, 1e5]), 20.0, 0.5)
+    for q in (far.time_s, far.distance_m, far.velocity_x_mps, far.velocity_y_mps):
+        assert np.all(np.isfinite(q))
+    vt = float(terminal_velocity_mps(0.25, c))
+    assert float(far.velocity_y_mps[-1]) == pytest.approx(vt)
+    assert float(far.velocity_x_mps[-1]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_matches_live_casex_over_a_grid_up_to_several_km():
+    """casex as the oracle (the same closed form): masses x areas x Cd x altitudes to 5 km x speeds.
+
+    Compared wherever casex is finite (its exp overflows above z = c h / m ~ 709); we are finite
+    everywhere.
+    """
+    casex = pytest.importorskip("casex")
+    h = np.array([10.0, 50.0, 120.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0])
+    worst, compared, casex_inf = 0.0, 0, 0
+    for mass in (0.25, 0.9, 1.38, 3.75, 15.0, 90.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # casex warns below 1 kg; the drag model is the same
+            ac = casex.AircraftSpecs(casex.enums.AircraftType.MULTI_ROTOR, 0.5, mass)
+        for area in (0.02, 0.1, 0.3, 0.6):
+            ac.set_ballistic_frontal_area(area)
+            for cd in (0.5, 0.9, 1.3):
+                ac.set_ballistic_drag_coefficient(cd)
+                model = casex.BallisticDescent2ndOrderDragApproximation()
+                model.set_aircraft(ac)
+                for vx in (1.0, 5.0, 18.0, 28.0):
+                    for vy in (-2.0, 0.0, 0.5):
+                        with warnings.catch_warnings():
+                            warnings.simplefilter("ignore")  # casex's own overflow
+                            theirs = np.stack(model.compute_ballistic_distance(h, vx, vy))
+                        with np.errstate(over="raise", invalid="raise", divide="raise"):
+                            imp = ballistic_descent(mass, drag_constant_kgpm(area, cd), h, vx, vy)
+                        ours = np.stack([imp.distance_m, imp.velocity_mps, imp.angle_rad, imp.time_s])
+                        assert np.all(np.isfinite(ours))
+                        ok = np.all(np.isfinite(theirs), axis=0)
+                        casex_inf += int((~ok).sum())
+                        rel = np.abs(ours[:, ok] - theirs[:, ok]) / np.maximum(np.abs(theirs[:, ok]), 1e-12)
+                        if rel.size:
+                            worst = max(worst, float(rel.max()))
+                            compared += int(ok.sum())
+    assert compared > 7000 and casex_inf > 0  # the grid reaches past casex's own overflow
+    assert worst < 1e-9  # same closed form: rounding only (max seen 9.5e-13)
+
+
 def test_closed_form_vs_exact_ode_within_approximation_error(datasets):
     """Our RK45 of the exact ODE matches the stored ODE column; the closed form is within 10 % of it."""
     ref = json.loads((datasets / "casex" / "casex_reference.json").read_text())
