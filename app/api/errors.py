@@ -88,6 +88,7 @@ __all__ = [
     "ErrorDetail",
     "ErrorPublic",
     "error_responses",
+    "http_error_response",
 ]
 
 log = logging.getLogger(__name__)
@@ -289,12 +290,18 @@ async def _request_validation_error(request: Request, exc: Exception) -> JSONRes
     return _answer(status.HTTP_422_UNPROCESSABLE_CONTENT, code, field, reason, message)
 
 
-async def _http_error(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, HTTPException)
+def http_error_response(exc: HTTPException) -> JSONResponse:
+    """The one error body of an :class:`HTTPException` (or :class:`ApiError`): what its handler answers, and
+    what a pure ASGI middleware (outside the handlers, :mod:`app.api.middleware`) sends."""
     code = getattr(exc, "code", None) or _HTTP_CODES.get(exc.status_code, f"http_{exc.status_code}")
     detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
     reason = getattr(exc, "reason", None) or detail
     return _answer(exc.status_code, code, getattr(exc, "field", None), reason, detail, exc.headers)
+
+
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, HTTPException)
+    return http_error_response(exc)
 
 
 def domain_error(exc: Exception) -> tuple[int, str, str | None, str, str]:

@@ -20,6 +20,7 @@ from fastapi.staticfiles import StaticFiles
 from app.api.auth import Role, hash_token, issue_token
 from app.api.errors import EXCEPTION_HANDLERS
 from app.api.metrics import Metrics
+from app.api.middleware import BodyLimit
 from app.api.routes import agents, fleet, plans, riskmaps, robot_nav, system
 from app.fleet.service import FleetService
 from app.resources import web_dir
@@ -91,6 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     for router in ROUTERS:
         app.include_router(router)
+    app.add_middleware(BodyLimit, max_bytes=settings.api.max_body_bytes)
     web = web_dir()
     for page in PAGES:
         app.mount(f"/{page}", StaticFiles(directory=web / page, html=True), name=page)

@@ -208,8 +208,8 @@ def test_a_wrong_top_level_type_has_no_field(client):
     assert assert_error_shape(r, 422, field=None)["code"] == "model_attributes_type"
 
 
-def test_a_5_mb_string_is_not_echoed_back(client):
-    huge = "x" * (5 * 1024 * 1024)
+def test_a_900_kib_string_is_not_echoed_back(client):
+    huge = "x" * (900 * 1024)  # under the 1 MiB body limit (over it: 413, tests/app/api/test_middleware.py)
     for method, url, body in [
         ("POST", "/api/v1/riskmaps", {**RISKMAP, "label": huge}),
         ("POST", "/api/v1/tokens", {"name": huge, "role": "viewer"}),

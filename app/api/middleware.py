@@ -1,0 +1,74 @@
+"""Pure ASGI middleware of the API (no ``BaseHTTPMiddleware``: nothing buffers a body or a stream).
+
+* :class:`BodyLimit` — a request body over ``settings.api.max_body_bytes`` answers 413 with the one error
+  body (:func:`app.api.errors.http_error_response`): at once when ``Content-Length`` says so (the body is not
+  read, no handler runs), and while it streams in otherwise (the bytes are counted as they arrive; the
+  handler's body read fails before any dependency or handler runs).
+"""
+
+from __future__ import annotations
+
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from app.api.errors import ApiError, http_error_response
+
+__all__ = ["BodyLimit"]
+
+TOO_LARGE = "payload_too_large"
+
+
+def _too_large(max_bytes: int) -> ApiError:
+    return ApiError(
+        413,
+        TOO_LARGE,
+        f"the request body is larger than {max_bytes} bytes (CLOUDNAV_API_MAX_BODY_BYTES)",
+        reason=f"larger than {max_bytes} bytes",
+        headers={"Connection": "close"},
+    )
+
+
+class BodyLimit:
+    """413 for a request body over ``max_bytes``, declared (``Content-Length``) or streamed."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        for name, value in scope.get("headers", ()):
+            if name == b"content-length":
+                try:
+                    declared = int(value)
+                except ValueError:
+                    break  # the server refuses a malformed length itself
+                if declared > self.max_bytes:
+                    await http_error_response(_too_large(self.max_bytes))(scope, receive, send)
+                    return
+                break
+
+        received = 0
+        started = False
+
+        async def counted() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.max_bytes:
+                    raise _too_large(self.max_bytes)  # answered by the app's HTTPException handler
+            return message
+
+        async def watched(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, counted, watched)
+        except ApiError as exc:  # read outside a route (no handler between): answer here if still possible
+            if exc.code != TOO_LARGE or started:
+                raise
+            await http_error_response(exc)(scope, receive, send)
