@@ -70,7 +70,7 @@ def build_request(args: argparse.Namespace) -> dict[str, Any]:
     if args.request:
         try:
             body: dict[str, Any] = json.loads(Path(args.request).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CliError(f"--request {args.request}: {exc}") from None
         return body
     if (args.bbox is None) == (args.polygon is None):
@@ -80,13 +80,13 @@ def build_request(args: argparse.Namespace) -> dict[str, Any]:
     else:
         try:
             area = {"polygon": json.loads(Path(args.polygon).read_text(encoding="utf-8"))}
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CliError(f"--polygon {args.polygon}: {exc}") from None
     aircraft: Any = args.aircraft
     if args.aircraft.endswith(".json"):
         try:
             aircraft = json.loads(Path(args.aircraft).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CliError(f"--aircraft {args.aircraft}: {exc}") from None
     alt = _floats(args.altitude, (1, 2), "--altitude")
     wind = _floats(args.wind, (1, 2), "--wind")

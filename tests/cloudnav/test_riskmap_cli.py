@@ -61,3 +61,15 @@ def test_cli_errors_name_the_field(tmp_path):
     r = run("--bbox", "1,2,3", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "--bbox" in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_refuses_a_population_file_that_is_not_utf8(tmp_path, datasets):
+    """A Latin-1 census: ``cloudnav: error: <file>: is not UTF-8 text ...``, exit 2, no traceback."""
+    census = (datasets / "population" / "milan_istat2021_500m.geojson").read_text(encoding="utf-8")
+    bad = tmp_path / "census_latin1.geojson"
+    latin1 = census.replace('"name": "population_grid"', '"name": "popolazione città"').encode("latin-1")
+    bad.write_bytes(latin1)
+    r = run(*ARGS, "--population", f"census:{bad}", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2, r.stderr
+    assert f"cloudnav: error: {bad}: is not UTF-8 text (byte 0xe0" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "x").exists()

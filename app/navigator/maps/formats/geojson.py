@@ -15,7 +15,7 @@ import shapely
 from shapely.geometry import shape
 from shapely.geometry.base import BaseGeometry
 
-from app.navigator.maps.formats.exceptions import MalformedGeoJSONError
+from app.navigator.maps.formats.exceptions import MalformedGeoJSONError, MapDataError
 from app.riskmap.exceptions import InvalidGeometryError
 from app.riskmap.geometry import parse_crs
 from app.riskmap.layers import AirspaceZone, VerticalLimit
@@ -36,15 +36,42 @@ class VectorFeature:
     properties: Mapping[str, Any] = field(default_factory=dict)
 
 
-def load_json(source: str | Path | Mapping[str, Any], field_name: str = "document") -> Any:
-    """A parsed JSON document from a path, a JSON string or an already-parsed mapping."""
+def load_json(source: str | Path | Mapping[str, Any], field_name: str | None = None) -> Any:
+    """A parsed JSON document from a path, a JSON string or an already-parsed mapping.
+
+    ``field_name`` names the document in errors (default: the path of a file, else ``document``).
+    Every reader of this package decodes its text here.
+
+    Raises
+    ------
+    MapDataError
+        If a file is not UTF-8 text (RFC 8259 requires UTF-8), naming the file and the first bad byte.
+    MalformedGeoJSONError
+        If the text is not valid JSON.
+
+    Examples
+    --------
+    >>> load_json('{"type": "FeatureCollection", "features": []}')["features"]
+    []
+    """
     if isinstance(source, Mapping):
         return source
     text: str
     if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith(("{", "["))):
-        text = Path(source).read_text(encoding="utf-8")
+        path = Path(source)
+        field_name = str(path) if field_name is None else field_name
+        raw = path.read_bytes()
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise MapDataError(
+                field_name,
+                f"is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start} is invalid); "
+                "JSON and GeoJSON files must be UTF-8 (RFC 8259): re-save the file as UTF-8",
+            ) from exc
     else:
         text = source
+    field_name = "document" if field_name is None else field_name
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

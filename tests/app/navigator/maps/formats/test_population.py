@@ -10,7 +10,7 @@ import pytest
 import rasterio
 import shapely
 
-from app.navigator.maps.formats.exceptions import MalformedGeoJSONError, RasterFormatError
+from app.navigator.maps.formats.exceptions import MalformedGeoJSONError, MapDataError, RasterFormatError
 from app.navigator.maps.formats.population import (
     CensusGrid,
     census_population_in,
@@ -132,3 +132,41 @@ def test_raster_errors(tmp_path: Path) -> None:
     bad.write_bytes(b"not a tiff")
     with pytest.raises(RasterFormatError):
         read_raster(bad)
+
+
+def _latin1_census(tmp_path: Path) -> Path:
+    doc = (
+        '{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": '
+        '{"comune": "Città di Milano", "population": 12.0}, "geometry": {"type": "Polygon", '
+        '"coordinates": [[[9.18, 45.46], [9.19, 45.46], [9.19, 45.47], [9.18, 45.46]]]}}]}'
+    )
+    p = tmp_path / "census_latin1.geojson"
+    p.write_bytes(doc.encode("latin-1"))
+    return p
+
+
+def test_census_that_is_not_utf8_is_refused_naming_the_file(tmp_path: Path) -> None:
+    """A Latin-1 census file: a typed error naming the file and the bad byte, not UnicodeDecodeError."""
+    p = _latin1_census(tmp_path)
+    with pytest.raises(MapDataError) as err:
+        read_census_grid(p)
+    assert err.value.field == str(p)
+    assert err.value.reason.startswith("is not UTF-8 text (byte 0xe0 at offset")
+    assert not isinstance(err.value, UnicodeDecodeError)
+
+
+def test_every_text_reader_refuses_non_utf8(tmp_path: Path, datasets: Path) -> None:
+    """GeoJSON zones, ED-269 and the OSM GeoJSON directory decode through the same checked path."""
+    from app.navigator.maps.formats import read_ed269, read_geojson, read_osm_geojson_dir
+
+    p = _latin1_census(tmp_path)
+    for read in (read_geojson, read_ed269):
+        with pytest.raises(MapDataError, match="is not UTF-8 text") as err:
+            read(p)
+        assert err.value.field == str(p)
+    osm = tmp_path / "osm"
+    osm.mkdir()
+    (osm / "buildings.geojson").write_bytes(p.read_bytes())
+    with pytest.raises(MapDataError, match="is not UTF-8 text") as err:
+        read_osm_geojson_dir(osm)
+    assert err.value.field == str(osm / "buildings.geojson")
