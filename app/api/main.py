@@ -3,7 +3,9 @@
 One way for each concern: the routers are the explicit list :data:`ROUTERS`; what a capability needs at
 start (robot navigation subscribes to the bus) is its router's ``lifespan``, run after the app's own (FastAPI
 merges them at ``include_router``); every error body comes from :data:`app.api.errors.EXCEPTION_HANDLERS`;
-``/docs`` is Swagger UI from ``web/static/vendor/swagger-ui`` (no CDN), and ReDoc is off.
+``/docs`` is Swagger UI from ``web/static/vendor/swagger-ui`` (no CDN, no inline script: it starts from
+``web/static/swagger-init.js``), and ReDoc is off; :mod:`app.api.middleware` adds the body limit and the
+security headers (the Content-Security-Policy) to every response.
 """
 
 from __future__ import annotations
@@ -11,16 +13,16 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from html import escape
 
 from fastapi import FastAPI
-from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.api.auth import Role, hash_token, issue_token
 from app.api.errors import EXCEPTION_HANDLERS
 from app.api.metrics import Metrics
-from app.api.middleware import BodyLimit
+from app.api.middleware import BodyLimit, SecurityHeaders
 from app.api.routes import agents, fleet, plans, riskmaps, robot_nav, system
 from app.fleet.service import FleetService
 from app.resources import web_dir
@@ -40,6 +42,25 @@ ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.ro
 
 #: Swagger UI's assets, served by the ``/static`` mount (``web/static/vendor/swagger-ui``, with its licence).
 SWAGGER_UI = "/static/vendor/swagger-ui"
+
+#: ``/docs``: Swagger UI with no inline script (the Content-Security-Policy forbids it): its start is the file
+#: ``web/static/swagger-init.js``, which reads the OpenAPI document's address from ``data-openapi-url``.
+DOCS_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1.0">
+<link type="text/css" rel="stylesheet" href="{assets}/swagger-ui.css">
+<link rel="icon" href="{assets}/favicon-32x32.png">
+<title>{title}</title>
+</head>
+<body>
+<div id="swagger-ui" data-openapi-url="{openapi_url}"></div>
+<script src="{assets}/swagger-ui-bundle.js"></script>
+<script src="/static/swagger-init.js"></script>
+</body>
+</html>
+"""
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -93,6 +114,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in ROUTERS:
         app.include_router(router)
     app.add_middleware(BodyLimit, max_bytes=settings.api.max_body_bytes)
+    app.add_middleware(SecurityHeaders)  # outermost: a 413 of the body limit carries the headers too
     web = web_dir()
     for page in PAGES:
         app.mount(f"/{page}", StaticFiles(directory=web / page, html=True), name=page)
@@ -100,14 +122,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.get("/docs", include_in_schema=False)
     def docs() -> HTMLResponse:
-        return get_swagger_ui_html(
-            openapi_url=app.openapi_url or "/openapi.json",
-            title=f"{app.title} API",
-            swagger_js_url=f"{SWAGGER_UI}/swagger-ui-bundle.js",
-            swagger_css_url=f"{SWAGGER_UI}/swagger-ui.css",
-            swagger_favicon_url=f"{SWAGGER_UI}/favicon-32x32.png",
-            swagger_ui_parameters={"validatorUrl": None},  # no badge fetched from the validator's host
-        )
+        return HTMLResponse(DOCS_PAGE.format(
+            title=escape(f"{app.title} API"), openapi_url=escape(app.openapi_url or "/openapi.json"),
+            assets=SWAGGER_UI,
+        ))
 
     @app.get("/", include_in_schema=False)
     def root() -> RedirectResponse:

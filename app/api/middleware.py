@@ -4,6 +4,10 @@
   body (:func:`app.api.errors.http_error_response`): at once when ``Content-Length`` says so (the body is not
   read, no handler runs), and while it streams in otherwise (the bytes are counted as they arrive; the
   handler's body read fails before any dependency or handler runs).
+* :class:`SecurityHeaders` — on every HTTP response: :data:`CONTENT_SECURITY_POLICY` (no inline script, no
+  inline style, nothing from another host, no framing), ``X-Content-Type-Options: nosniff``,
+  ``Referrer-Policy: no-referrer``, ``X-Frame-Options: DENY``. The pages and ``/docs`` (Swagger UI, started
+  by ``web/static/swagger-init.js``) run under it.
 """
 
 from __future__ import annotations
@@ -12,7 +16,22 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.errors import ApiError, http_error_response
 
-__all__ = ["BodyLimit"]
+__all__ = ["CONTENT_SECURITY_POLICY", "SECURITY_HEADERS", "BodyLimit", "SecurityHeaders"]
+
+#: The policy of every response (CONVENTIONS §13): every script, style, image and connection from this server.
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; "
+    "connect-src 'self' ws: wss:; frame-ancestors 'none'; base-uri 'none'; form-action 'self'; "
+    "object-src 'none'"
+)
+
+#: The headers :class:`SecurityHeaders` adds to every HTTP response.
+SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
+    (b"content-security-policy", CONTENT_SECURITY_POLICY.encode()),
+    (b"x-content-type-options", b"nosniff"),
+    (b"referrer-policy", b"no-referrer"),
+    (b"x-frame-options", b"DENY"),
+)
 
 TOO_LARGE = "payload_too_large"
 
@@ -72,3 +91,25 @@ class BodyLimit:
             if exc.code != TOO_LARGE or started:
                 raise
             await http_error_response(exc)(scope, receive, send)
+
+
+class SecurityHeaders:
+    """Adds :data:`SECURITY_HEADERS` to every HTTP response (WebSockets pass through)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", ()))
+                present = {name.lower() for name, _ in headers}
+                headers += [(name, value) for name, value in SECURITY_HEADERS if name not in present]
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, with_headers)

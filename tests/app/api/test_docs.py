@@ -23,7 +23,7 @@ def test_docs_load_nothing_from_another_host(client: TestClient):
     r = client.get("/docs")
     assert r.status_code == 200 and "text/html" in r.headers["content-type"]
     html = r.text
-    assert "SwaggerUIBundle" in html
+    assert "<script>" not in html and "/static/swagger-init.js" in html  # no inline script (the CSP)
     external = re.findall(r"(?:https?:)?//[^\s\"'<>]+", html)
     assert not external, external
     refs = _Refs()

@@ -1,8 +1,10 @@
-"""The API's ASGI middleware in-process (offline app of ``conftest``): the request body limit."""
+"""The API's ASGI middleware in-process (offline app of ``conftest``): the request body limit, the security
+headers (the Content-Security-Policy of the pages and ``/docs``)."""
 
 from __future__ import annotations
 
 import asyncio
+import re
 import time
 
 import pytest
@@ -11,7 +13,7 @@ from starlette.requests import HTTPConnection
 
 from app.api.deps import get_fleet, get_store
 from app.api.main import create_app
-from app.api.middleware import BodyLimit
+from app.api.middleware import CONTENT_SECURITY_POLICY, BodyLimit
 from app.fleet.service import FleetService
 from app.store import Store
 from tests.app.api.conftest import bearer, offline_settings
@@ -105,3 +107,24 @@ def test_a_declared_length_over_the_limit_is_answered_without_reading_the_body()
     asyncio.run(BodyLimit(inner, max_bytes=10)(scope, receive, send))
     assert calls == []
     assert sent[0]["status"] == 413 and b"payload_too_large" in sent[1]["body"]
+
+
+def test_every_response_carries_the_security_headers_and_the_pages_the_csp(client):
+    for path in ("/dashboard/", "/docs", "/robots/", "/plans/", "/riskmap/", "/static/swagger-init.js",
+                 "/api/v1/vehicles", "/openapi.json", "/nope"):
+        r = client.get(path)
+        assert r.headers["content-security-policy"] == CONTENT_SECURITY_POLICY, path
+        assert r.headers["x-content-type-options"] == "nosniff", path
+        assert r.headers["referrer-policy"] == "no-referrer", path
+        assert r.headers["x-frame-options"] == "DENY", path
+    policy = dict(part.strip().split(" ", 1) for part in CONTENT_SECURITY_POLICY.split(";"))
+    assert policy["script-src"] == "'self'" and policy["frame-ancestors"] == "'none'"
+    assert "unsafe-inline" not in CONTENT_SECURITY_POLICY
+    r = client.post("/api/v1/tokens", content=TEN_MB, headers=bearer())
+    assert r.status_code == 413 and r.headers["x-frame-options"] == "DENY"
+
+
+def test_the_docs_page_has_no_inline_script(client):
+    html = client.get("/docs").text
+    scripts = re.findall(r"<script([^>]*)>(.*?)</script>", html, flags=re.S)
+    assert scripts and all('src="/' in attrs and not body.strip() for attrs, body in scripts), scripts
