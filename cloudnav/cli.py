@@ -67,6 +67,7 @@ def _run_until_signal(target: threading.Thread, stop: threading.Event) -> None:
 def cmd_api(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from app.api.logs import uvicorn_log_config
     from app.api.main import create_app
     from app.settings import ApiSettings, Settings
 
@@ -81,6 +82,7 @@ def cmd_api(args: argparse.Namespace) -> int:
         host=settings.api.host,
         port=settings.api.port,
         log_level="warning",
+        log_config=uvicorn_log_config(),  # no token of a WebSocket URL (?token=) in a log line
         ws="websockets-sansio",
     )
     return 0
