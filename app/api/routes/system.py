@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from app.api.auth import Role, issue_token
-from app.api.deps import Admin, StoreDep
+from app.api.deps import Admin, Reader, StoreDep
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
 
@@ -88,10 +88,11 @@ async def health(request: Request, response: Response) -> dict[str, Any]:
     tags=["system"],
     response_class=Response,
     responses={200: {"description": "Prometheus text exposition",
-                     "content": {CONTENT_TYPE_LATEST.split(";")[0]: {"schema": {"type": "string"}}}}},
-    summary="Prometheus metrics",
+                     "content": {CONTENT_TYPE_LATEST.split(";")[0]: {"schema": {"type": "string"}}}},
+               **error_responses(401)},
+    summary="Prometheus metrics (a token of any role: the labels name the fleet's agents)",
 )
-def metrics(request: Request) -> Response:
+def metrics(request: Request, _: Reader) -> Response:
     return Response(generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
 

@@ -55,3 +55,13 @@ def test_the_last_active_operator_token_cannot_be_revoked(client):
     r = client.delete(f"/api/v1/tokens/{other_id}", headers=bearer(other))  # now that one is the last
     assert r.status_code == 409 and r.json()["error"]["code"] == "last_operator_token"
     assert client.delete("/api/v1/tokens/nope", headers=bearer(other)).status_code == 404
+
+
+def test_metrics_need_a_token_of_any_role(client):
+    r = client.get("/metrics")
+    assert r.status_code == 401 and r.json()["error"]["code"] == "unauthorized"
+    assert client.get("/metrics", headers=bearer("cn_wrong")).status_code == 401
+    for token in (OPERATOR, client.viewer):
+        r = client.get("/metrics", headers=bearer(token))
+        assert r.status_code == 200 and "cloudnav_" in r.text
+        assert r.headers["content-type"].startswith("text/plain")
