@@ -3,7 +3,7 @@
 * strings sent by an agent or a user are shown as text (a fake, enrolled drone on the bus sends HTML as its
   mode);
 * each page fits a 390 px phone (no sideways scrolling of the page, the fleet map has a real size);
-* nothing is loaded from outside the server, and the pages keep working under a strict
+* nothing is loaded from outside the server, and the pages keep working under the server's own strict
   Content-Security-Policy (no inline script, no inline handler);
 * a refused token brings up the token form instead of endless reconnects;
 * a static check of web/ (no browser): no innerHTML & co., no inline <script>, no on*= attribute.
@@ -23,11 +23,12 @@ from pathlib import Path
 
 import pytest
 
+from app.api.middleware import CONTENT_SECURITY_POLICY
 from tests.integration.conftest import TOKEN, chromium, wait_until
 
 WEB = Path(__file__).resolve().parents[2] / "web"
-# a response handed over by Playwright (how the tests add a CSP header) has no IP address, so Chromium
-# would treat the page as public and block its WebSocket to 127.0.0.1 (Local Network Access)
+# a response handed over by Playwright (page.route) has no IP address, so Chromium would treat the page as
+# public and block its WebSocket to 127.0.0.1 (Local Network Access)
 NO_LNA = "--disable-features=LocalNetworkAccessChecks"
 XSS = '<img src=x onerror="window.__xss=1">'
 PAGES = ["dashboard", "robots", "plans", "riskmap"]
@@ -333,20 +334,8 @@ def open_page(browser, system, width: int, height: int, csp: bool = False):
     page.on("request", lambda r: requests.append(r.url))
     page.on("console", lambda m: console.append(f"{m.type}: {m.text}"))
     page.on("pageerror", lambda e: console.append(f"pageerror: {e}"))
-    if csp:
-        ws = f"ws://127.0.0.1:{system.api_port}"
-        policy = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
-                  f"connect-src 'self' {ws}; base-uri 'none'; form-action 'self'; frame-ancestors 'none'")
+    if csp:  # the server's own Content-Security-Policy (app.api.middleware): collect its violations
         page.add_init_script(CSP_INIT)
-
-        def with_csp(route):
-            resp = route.fetch()
-            headers = dict(resp.headers)
-            if "text/html" in headers.get("content-type", ""):
-                headers["content-security-policy"] = policy
-            route.fulfill(response=resp, headers=headers)
-
-        page.route(f"{system.base_url}/**", with_csp)
     return ctx, page, requests, console
 
 
@@ -359,7 +348,8 @@ def test_page_fits_the_screen_loads_only_from_the_server_and_runs_under_a_csp(
     w, h = size
     ctx, page, requests, console = open_page(browser, system, w, h, csp=True)
     try:
-        page.goto(url_of(system, name, content))
+        response = page.goto(url_of(system, name, content))
+        assert response is not None and response.headers["content-security-policy"] == CONTENT_SECURITY_POLICY
         ready(page, name)
         page.screenshot(path=str(shots / f"{name}-{w}x{h}.png"), full_page=True)
         page.screenshot(path=str(shots / f"{name}-{w}x{h}-top.png"))
