@@ -114,4 +114,5 @@ def require_ws(roles: frozenset[Role], action: str) -> Callable[..., Awaitable[P
 Reader = Annotated[Principal, Depends(require(READ_ROLES, "read the fleet"))]
 Commander = Annotated[Principal, Depends(require(COMMAND_ROLES, "command vehicles"))]
 Admin = Annotated[Principal, Depends(require(ADMIN_ROLES, "manage tokens"))]
+Auditor = Annotated[Principal, Depends(require(ADMIN_ROLES, "read the audit log"))]
 StreamReader = Annotated[Principal, Depends(require_ws(READ_ROLES, "read the fleet"))]

@@ -7,7 +7,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Float, Index, String, create_engine, event, select, text
+from sqlalchemy import JSON, Boolean, Float, Index, Integer, String, create_engine, event, select, text
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
@@ -58,6 +58,24 @@ class EventRow(Base):
     __table_args__ = (Index("ix_events_t", "t_unix_s"),)
 
 
+class AuditRow(Base):
+    """A command sent to a vehicle or robot through the API: who (token id, role), what, to whom, outcome."""
+
+    __tablename__ = "audit"
+    audit_id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    t_unix_s: Mapped[float] = mapped_column(Float)
+    token_id: Mapped[str] = mapped_column(String(32))
+    role: Mapped[str] = mapped_column(String(16))
+    command: Mapped[str] = mapped_column(String(40))
+    target_kind: Mapped[str] = mapped_column(String(16))
+    target_id: Mapped[str] = mapped_column(String(64))
+    params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    result: Mapped[str] = mapped_column(String(64))
+    status_code: Mapped[int] = mapped_column(Integer)
+
+    __table_args__ = (Index("ix_audit_t", "t_unix_s"),)
+
+
 @dataclass(frozen=True)
 class AgentRecord:
     """A registry record (plain, detached from the session)."""
@@ -91,6 +109,20 @@ class EventRecord:
     severity: str
     message: str
     data: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class AuditRecord:
+    audit_id: str
+    t_unix_s: float
+    token_id: str
+    role: str
+    command: str
+    target_kind: str
+    target_id: str
+    params: dict[str, Any]
+    result: str
+    status_code: int
 
 
 def _agent_record(r: AgentRow) -> AgentRecord:
@@ -237,6 +269,25 @@ class Store:
             if source_id is not None:
                 q = q.where(EventRow.source_id == source_id)
             return [_event_record(r) for r in s.scalars(q)]
+
+    # ----------------------------------------------------------------- audit
+    def add_audit(self, row: AuditRecord) -> None:
+        with self._tx() as s:
+            s.add(AuditRow(
+                audit_id=row.audit_id, t_unix_s=row.t_unix_s, token_id=row.token_id[:32], role=row.role[:16],
+                command=row.command[:40], target_kind=row.target_kind[:16], target_id=row.target_id[:64],
+                params=row.params, result=row.result[:64], status_code=row.status_code,
+            ))
+
+    def recent_audit(self, limit: int = 100) -> list[AuditRecord]:
+        """The latest ``limit`` audit entries, newest first."""
+        with self._tx() as s:
+            q = select(AuditRow).order_by(AuditRow.t_unix_s.desc()).limit(limit)
+            return [
+                AuditRecord(r.audit_id, r.t_unix_s, r.token_id, r.role, r.command, r.target_kind, r.target_id,
+                            r.params or {}, r.result, r.status_code)
+                for r in s.scalars(q)
+            ]
 
 
 def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:

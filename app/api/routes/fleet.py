@@ -10,7 +10,8 @@ from typing import Any
 from fastapi import APIRouter, Query, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import Commander, FleetDep, Reader, StreamReader
+from app.api.audit import audited
+from app.api.deps import Commander, FleetDep, Reader, StoreDep, StreamReader
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import (
     AgentPublic,
@@ -127,21 +128,25 @@ def _send_command(
              summary="Command a drone (waits for its ack: 200 accepted; 409 rejected or disconnected, "
                      "422 invalid or unsupported, 502 failed, 504 no answer)")
 async def command_vehicle(
-    vehicle_id: str, body: UavCommandCreate, fleet: FleetDep, _: Commander
+    vehicle_id: str, body: UavCommandCreate, fleet: FleetDep, store: StoreDep, principal: Commander
 ) -> CommandPublic:
     params = body.params.model_dump(mode="json", exclude_unset=True)
-    return await run_in_threadpool(_send_command, fleet, "uav", vehicle_id, body.name, params,
-                                   body.timeout_s)
+    return await run_in_threadpool(
+        audited, store, principal, body.name, "uav", vehicle_id, params,
+        lambda: _send_command(fleet, "uav", vehicle_id, body.name, params, body.timeout_s),
+    )
 
 
 @router.post("/robots/{robot_id}/commands", response_model=CommandPublic, responses=_COMMAND,
              summary="Command a robot (waits for its ack, as for drones)")
 async def command_robot(
-    robot_id: str, body: RobotCommandCreate, fleet: FleetDep, _: Commander
+    robot_id: str, body: RobotCommandCreate, fleet: FleetDep, store: StoreDep, principal: Commander
 ) -> CommandPublic:
     params = body.params.model_dump(mode="json", exclude_unset=True)
-    return await run_in_threadpool(_send_command, fleet, "robot", robot_id, body.name, params,
-                                   body.timeout_s)
+    return await run_in_threadpool(
+        audited, store, principal, body.name, "robot", robot_id, params,
+        lambda: _send_command(fleet, "robot", robot_id, body.name, params, body.timeout_s),
+    )
 
 
 @router.get("/fleet", response_model=FleetSnapshotPublic, responses=error_responses(401),

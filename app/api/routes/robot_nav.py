@@ -19,7 +19,8 @@ from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request, Response, WebSocket, status
 
-from app.api.deps import Commander, FleetDep, Reader, StreamReader
+from app.api.audit import audited
+from app.api.deps import Commander, FleetDep, Reader, StoreDep, StreamReader
 from app.api.errors import ApiError, error_responses
 from app.api.routes.fleet import agent_or_404
 from app.api.schemas import GoalCreate, NavGoalPublic, NavSnapshotPublic, RobotMapPublic
@@ -85,8 +86,13 @@ def _robot_map(app: Any, fleet: FleetService, view: RobotNavView, robot_id: str)
              responses=error_responses(401, 403, 404, 409, 422, 503),
              summary="Send a robot to a pose: the navigator plans and streams the path, and keeps it valid")
 def post_goal(
-    robot_id: str, body: GoalCreate, request: Request, fleet: FleetDep, _: Commander
+    robot_id: str, body: GoalCreate, request: Request, fleet: FleetDep, store: StoreDep, principal: Commander
 ) -> NavGoalPublic:
+    return audited(store, principal, "goal", "robot", robot_id, body.model_dump(mode="json"),
+                   lambda: _send_goal(robot_id, body, request, fleet), status_code=status.HTTP_202_ACCEPTED)
+
+
+def _send_goal(robot_id: str, body: GoalCreate, request: Request, fleet: FleetService) -> NavGoalPublic:
     v = agent_or_404(fleet, "robot", robot_id)
     if not v.present:
         raise ApiError(409, "agent_disconnected", f"'{robot_id}' is disconnected: the goal cannot reach it")
@@ -122,7 +128,12 @@ def _check_goal(m: RobotMap, x_m: float, y_m: float) -> None:
 @router.post("/robots/{robot_id}/stop", status_code=status.HTTP_202_ACCEPTED, response_model=NavGoalPublic,
              responses=error_responses(401, 403, 404, 422, 503),
              summary="Cancel the robot's goal: the navigator sends a cancelled path")
-def post_stop(robot_id: str, fleet: FleetDep, _: Commander) -> NavGoalPublic:
+def post_stop(robot_id: str, fleet: FleetDep, store: StoreDep, principal: Commander) -> NavGoalPublic:
+    return audited(store, principal, "stop", "robot", robot_id, {}, lambda: _send_stop(robot_id, fleet),
+                   status_code=status.HTTP_202_ACCEPTED)
+
+
+def _send_stop(robot_id: str, fleet: FleetService) -> NavGoalPublic:
     agent_or_404(fleet, "robot", robot_id)
     goal = NavGoal(robot_id=robot_id, action="stop", issued_unix_s=time.time())
     _publish(fleet, goal)

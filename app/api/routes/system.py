@@ -1,4 +1,4 @@
-"""Health, metrics and token management."""
+"""Health, metrics, token management and the command audit log."""
 
 from __future__ import annotations
 
@@ -6,14 +6,14 @@ import time
 from typing import Any
 
 import redis
-from fastapi import APIRouter, Request, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from app.api.auth import Role, issue_token
-from app.api.deps import Admin, Reader, StoreDep
+from app.api.deps import Admin, Auditor, Reader, StoreDep
 from app.api.errors import ApiError, error_responses
-from app.api.schemas import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
+from app.api.schemas import AuditEntryPublic, HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
 
 router = APIRouter()
 
@@ -135,3 +135,14 @@ def revoke_token(token_id: str, store: StoreDep, principal: Admin) -> Response:
         )
     store.revoke_token(token_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/api/v1/audit", response_model=list[AuditEntryPublic], responses=error_responses(401, 403, 422),
+            tags=["auth"], summary="The audit log: every command, goal and stop sent to an agent (operator)")
+def audit_log(store: StoreDep, _: Auditor, limit: int = Query(100, ge=1, le=1000)) -> list[AuditEntryPublic]:
+    return [
+        AuditEntryPublic(audit_id=a.audit_id, t_unix_s=a.t_unix_s, token_id=a.token_id, role=Role(a.role),
+                         command=a.command, target_kind=a.target_kind, target_id=a.target_id,
+                         params=a.params, result=a.result, status_code=a.status_code)
+        for a in store.recent_audit(limit)
+    ]

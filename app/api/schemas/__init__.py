@@ -22,10 +22,17 @@ from app.api.schemas.plans import (
 )
 from app.api.schemas.riskmaps import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
 from app.api.schemas.robots import GoalCreate, NavGoalPublic, NavSnapshotPublic, RobotMapPublic
-from app.api.schemas.system import HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
+from app.api.schemas.system import (
+    AuditEntryPublic,
+    HealthPublic,
+    TokenCreate,
+    TokenCreatedPublic,
+    TokenPublic,
+)
 
 __all__ = [
     "AgentPublic",
+    "AuditEntryPublic",
     "CommandPublic",
     "EnrolmentCreate",
     "EnrolmentPublic",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import ConfigDict, Field
 
@@ -34,6 +34,21 @@ class TokenCreatedPublic(PublicModel):
     name: str
     role: Role
     token: str = Field(description="the secret; shown only once")
+
+
+class AuditEntryPublic(PublicModel):
+    """One command sent to a vehicle or robot through the API, whatever its outcome."""
+
+    audit_id: str
+    t_unix_s: float
+    token_id: str = Field(description="the token that sent it (see GET /api/v1/tokens)")
+    role: Role
+    command: str = Field(description="the command's name ('arm', 'takeoff', 'velocity' …), 'goal' or 'stop'")
+    target_kind: str = Field(description="'uav' or 'robot'")
+    target_id: str
+    params: dict[str, Any]
+    result: str = Field(description="'accepted', else the error code answered ('command_rejected' …)")
+    status_code: int = Field(description="the HTTP status answered")
 
 
 class HealthCheckPublic(PublicModel):
