@@ -53,6 +53,7 @@ from app.navigator.maps.formats.exceptions import (
     MalformedGeoJSONError,
     MapDataError,
     RasterFormatError,
+    SourceOutsideAreaError,
 )
 from app.navigator.robots.maps import MapError
 from app.navigator.uav.exceptions import (
@@ -171,6 +172,7 @@ DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]
     MalformedGeoJSONError: (422, "malformed_geojson"),
     MalformedED269Error: (422, "malformed_ed269"),
     RasterFormatError: (422, "unreadable_raster"),
+    SourceOutsideAreaError: (422, "source_outside_area"),
     MapDataError: (422, "malformed_map_data"),
     # app.riskmap (risk model inputs)
     InvalidGeometryError: (422, "invalid_geometry"),

@@ -11,6 +11,7 @@ import numpy as np
 import rasterio
 
 from app.navigator.maps.build import compute_map
+from app.navigator.maps.repository import LAYER_BANDS
 from app.navigator.maps.schema import validate_request
 
 ARGS = [
@@ -47,7 +48,11 @@ def test_cli_writes_the_same_map_as_the_service(tmp_path, datasets):
         np.testing.assert_array_equal(ds.read(1), ref.total_per_h)
         assert ds.crs is not None and ds.descriptions[0] == "total"
     assert (out / "preview.png").stat().st_size > 1000
-    assert json.loads((out / "stats.json").read_text())["bands"]["total"]["max"] > 0
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["bands"]["total"]["max"] > 0
+    # every layer's coverage of the map's cells: the census covers this area whole
+    assert stats["layer_coverage"] == dict.fromkeys(LAYER_BANDS, 1.0)
+    assert meta["stats"]["layer_coverage"] == stats["layer_coverage"]
 
 
 def test_cli_errors_name_the_field(tmp_path):
@@ -73,3 +78,18 @@ def test_cli_refuses_a_population_file_that_is_not_utf8(tmp_path, datasets):
     assert r.returncode == 2, r.stderr
     assert f"cloudnav: error: {bad}: is not UTF-8 text (byte 0xe0" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "x").exists()
+
+
+def test_cli_refuses_a_census_in_the_wrong_crs(tmp_path, datasets):
+    """The Milan census relabelled EPSG:4326 / EPSG:3857 used to give an all-zero map, exit 0."""
+    doc = json.loads((datasets / "population" / "milan_istat2021_500m.geojson").read_text(encoding="utf-8"))
+    for crs in ("EPSG:4326", "EPSG:3857"):
+        doc["crs"]["properties"]["name"] = crs
+        bad = tmp_path / f"census_{crs.replace(':', '_')}.geojson"
+        bad.write_text(json.dumps(doc), encoding="utf-8")
+        r = run(*ARGS, "--population", f"census:{bad}", "--out", str(tmp_path / "x"))
+        assert r.returncode == 2, r.stderr
+        head = f"cloudnav: error: sources.population: census {bad.name} does not overlap the requested area"
+        assert head in r.stderr
+        assert f"in {crs}" in r.stderr and "the area's is E " in r.stderr
+        assert "Traceback" not in r.stderr and not (tmp_path / "x").exists()

@@ -28,9 +28,11 @@ from app.riskmap import (
     population_at_hour,
 )
 
-__all__ = ["ProgressFn", "build_layers", "compute_map"]
+__all__ = ["ProgressFn", "build_layers", "build_layers_and_coverage", "compute_map"]
 
 ProgressFn = Callable[[float, str], None]
+
+_LAYER_KEYS = ("obstacle_height_m", "sheltering", "no_fly", "coverage")
 
 
 def _src_path(src: dict[str, Any], data_dir: Path) -> Path:
@@ -67,7 +69,22 @@ def _zones(srcs: list[dict[str, Any]], data_dir: Path) -> list[AirspaceZone]:
 
 
 def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
-    """The five layers of §3.2 on the request's geometry, from the request's sources."""
+    """The five layers of §3.2 on the request's geometry, from the request's sources.
+
+    Raises
+    ------
+    SourceOutsideAreaError
+        If a census grid, raster or OSM extract covers none of the map's cells (e.g. a file in
+        another CRS than the one it declares), naming the source and both extents.
+    """
+    return build_layers_and_coverage(spec, data_dir)[0]
+
+
+def build_layers_and_coverage(spec: RiskMapSpec, data_dir: Path) -> tuple[Layers, dict[str, float]]:
+    """:func:`build_layers` and, per layer, the share of the map's cells its source covers (0-1).
+
+    Uniform values, the no-fly zones and the coverage model are defined on every cell (1.0).
+    """
     from app.navigator.maps.formats import (
         osm_layers,
         population_from_census,
@@ -75,10 +92,25 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
         read_census_grid,
         read_raster,
     )
+    from app.navigator.maps.formats.coverage import (
+        census_coverage,
+        osm_coverage,
+        raster_coverage,
+        require_overlap,
+    )
     from app.navigator.maps.formats.demo import demo_antennas
     from app.navigator.maps.formats.geojson import load_json
 
     g = spec.geometry
+    share = dict.fromkeys(("population_density_ppl_per_m2", *_LAYER_KEYS), 1.0)
+
+    def osm_checked(s: dict[str, Any], field: str, keys: tuple[str, ...]) -> Any:
+        feats = _osm_features(s, data_dir)
+        c = osm_coverage(g, feats)
+        require_overlap(g, feats, c, field=field, label=f"OSM {s.get('dataset') or s.get('path')}")
+        share.update(dict.fromkeys(keys, c))
+        return feats
+
     req = spec.request
     src = req["sources"]
     altitude = float(spec.mission.altitude_m.mean)
@@ -87,7 +119,7 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
     pop = src["population"]
     osm = None
     if b["kind"] == "osm":
-        osm = osm_layers(g, _osm_features(b, data_dir))
+        osm = osm_layers(g, osm_checked(b, "sources.buildings", ("obstacle_height_m", "sheltering")))
         obstacles, sheltering = osm.obstacle_height_m, osm.sheltering
         sources["obstacle_height_m"] = sources["sheltering"] = f"OSM {b.get('dataset') or b.get('path')}"
     else:
@@ -107,12 +139,20 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
             p = _src_path(pop, data_dir)
             census = read_census_grid(load_json(p, str(p)), population_field=pop["field"])
             label = f"census {pop.get('dataset') or p.name}"
+        c = census_coverage(g, census)
+        require_overlap(g, census, c, field="sources.population", label=label)
+        share["population_density_ppl_per_m2"] = c
         D = population_from_census(g, census)
         if hour is not None:
             D = population_at_hour(D, np.zeros_like(D), float(hour))
         sources["population_density_ppl_per_m2"] = label
     elif pop["kind"] == "raster":
-        D = population_from_raster(g, read_raster(_src_path(pop, data_dir)), kind="count")
+        raster = read_raster(_src_path(pop, data_dir))
+        c = raster_coverage(g, raster)
+        label = f"raster {pop.get('dataset') or pop.get('path')}"
+        require_overlap(g, raster, c, field="sources.population", label=label)
+        share["population_density_ppl_per_m2"] = c
+        D = population_from_raster(g, raster, kind="count")
         sources["population_density_ppl_per_m2"] = f"raster {pop.get('dataset') or pop.get('path')}"
     else:  # osm_buildings (dasymetric)
         if pop.get("dataset") or pop.get("path"):
@@ -120,9 +160,14 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
                 b.get("dataset"),
                 b.get("path"),
             )
-            o: Any = osm if same and osm is not None else osm_layers(g, _osm_features(pop, data_dir))
+            if same and osm is not None:
+                o: Any = osm
+                share["population_density_ppl_per_m2"] = share["obstacle_height_m"]
+            else:
+                o = osm_layers(g, osm_checked(pop, "sources.population", ("population_density_ppl_per_m2",)))
         else:
             o = osm
+            share["population_density_ppl_per_m2"] = share["obstacle_height_m"]
         assert o is not None  # validated: buildings are osm when no dataset is given
         D = population_at_hour(
             o.resident_density_ppl_per_m2,
@@ -147,7 +192,7 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
         sites = demo_antennas(g, float(cov["spacing_m"]))
         C = coverage_from_antennas(g, sites, altitude)
         sources["coverage"] = f"log-distance model, {len(sites)} antenna sites every {cov['spacing_m']:g} m"
-    return Layers(g, D, obstacles, sheltering, F, C, altitude, sources)
+    return Layers(g, D, obstacles, sheltering, F, C, altitude, sources), share
 
 
 def compute_map(
@@ -167,7 +212,7 @@ def compute_map(
 
     t0 = time.time()
     report(1.0, "building layers")
-    layers = build_layers(spec, data_dir)
+    layers, layer_coverage = build_layers_and_coverage(spec, data_dir)
     report(15.0, "layers built")
     rng = np.random.default_rng(spec.seed)
     result = assess_risk(
@@ -191,6 +236,7 @@ def compute_map(
         "aircraft": {"id": spec.aircraft.id, "name": spec.aircraft.name, "kind": spec.aircraft.kind.value},
         "altitude": {"mean_m": spec.mission.altitude_m.mean, "std_m": spec.mission.altitude_m.std},
         "layer_sources": dict(layers.sources),
+        "layer_coverage": layer_coverage,
         "skipped_events": dict(result.skipped_events),
         "events": {
             e: {

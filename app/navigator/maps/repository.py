@@ -257,7 +257,12 @@ def _write_files(
         write_png_preview(d / "preview.png", total, elos=elos)
     if not (d / "stats.json").exists():
         stats = meta.get("stats") or compute_statistics(
-            g, risk, layers=layers or None, elos_per_h=elos, version_id=version_id
+            g,
+            risk,
+            layers=layers or None,
+            elos_per_h=elos,
+            version_id=version_id,
+            layer_coverage=meta.get("layer_coverage"),
         )
         meta["stats"] = stats
         write_statistics_json(d / "stats.json", stats)

@@ -14,6 +14,7 @@ from app.navigator.maps.formats.exceptions import (
     MalformedGeoJSONError,
     MapDataError,
     RasterFormatError,
+    SourceOutsideAreaError,
 )
 from app.navigator.maps.formats.geojson import VectorFeature, parse_geojson, read_geojson, zones_from_geojson
 from app.navigator.maps.formats.osm import (
@@ -56,6 +57,7 @@ __all__ = [
     "OsmLayers",
     "Raster",
     "RasterFormatError",
+    "SourceOutsideAreaError",
     "VectorFeature",
     "census_population_in",
     "compute_statistics",

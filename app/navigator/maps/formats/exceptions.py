@@ -9,7 +9,13 @@ from __future__ import annotations
 
 from app.riskmap.exceptions import MapInputError
 
-__all__ = ["MalformedED269Error", "MalformedGeoJSONError", "MapDataError", "RasterFormatError"]
+__all__ = [
+    "MalformedED269Error",
+    "MalformedGeoJSONError",
+    "MapDataError",
+    "RasterFormatError",
+    "SourceOutsideAreaError",
+]
 
 
 class MapDataError(MapInputError):
@@ -26,3 +32,11 @@ class MalformedED269Error(MapDataError):
 
 class RasterFormatError(MapDataError):
     """A raster file cannot be read or lacks a CRS / transform."""
+
+
+class SourceOutsideAreaError(MapDataError):
+    """A data source (census grid, raster, OSM extract) does not overlap the requested area.
+
+    Usually a file whose coordinates are in another CRS than the one it declares; the reason gives
+    the source's extent and the area's, both in the map's CRS.
+    """

@@ -221,6 +221,7 @@ def compute_statistics(
     elos_per_h: float = ELOS_PER_H,
     forbidden_mask: ArrayLike | None = None,
     version_id: str | None = None,
+    layer_coverage: Mapping[str, float] | None = None,
 ) -> dict[str, Any]:
     """JSON-able statistics of risk bands (per flight hour) and layers.
 
@@ -228,7 +229,9 @@ def compute_statistics(
     (else of any risk band). For every risk band over the allowed cells: ``min``, ``max``, ``mean``,
     ``cells_above_elos``, ``share_above_elos`` and ``area_above_elos_m2`` (> ``elos_per_h``). For
     every layer: ``min``, ``max``, ``mean`` over all cells. Plus ``forbidden_share``, cell counts,
-    the geometry and its WGS84 bounds.
+    the geometry and its WGS84 bounds, and ``layer_coverage``: per layer, the share of the map's
+    cells its source covers (``layer_coverage`` as given, ``{}`` when unknown), so that a layer
+    that is zero because its data miss the map cannot pass for a safe one.
 
     Examples
     --------
@@ -282,6 +285,7 @@ def compute_statistics(
         "forbidden_share": float(np.count_nonzero(forb)) / n,
         "bands": out_bands,
         "layers": out_layers,
+        "layer_coverage": {k: float(v) for k, v in (layer_coverage or {}).items()},
     }
 
 

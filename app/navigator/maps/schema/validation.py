@@ -191,9 +191,11 @@ def _path(p: str, field: str, allow_paths: bool) -> Path:
     return path
 
 
-def _check_sources(req: RiskMapRequestIn, data_dir: Path, allow_paths: bool) -> None:
-    """Check the sources cheaply: dataset names, paths, and parse inline documents (naming the field)."""
+def _check_sources(req: RiskMapRequestIn, data_dir: Path, allow_paths: bool, geometry: MapGeometry) -> None:
+    """Check the sources cheaply: dataset names, paths, and parse inline documents (naming the field);
+    an inline census grid must overlap the map (files are checked when the layers are built)."""
     from app.navigator.maps.formats import parse_ed269, read_census_grid, zones_from_geojson
+    from app.navigator.maps.formats.coverage import census_coverage, require_overlap
 
     pop = req.sources.population
     if pop.kind == "uniform":
@@ -202,9 +204,16 @@ def _check_sources(req: RiskMapRequestIn, data_dir: Path, allow_paths: bool) -> 
     elif pop.kind == "census":
         if pop.geojson is not None:
             try:
-                read_census_grid(pop.geojson, population_field=pop.field)
+                census = read_census_grid(pop.geojson, population_field=pop.field)
             except MapInputError as exc:
                 raise _prefixed("sources.population.geojson", exc) from exc
+            try:
+                cov = census_coverage(geometry, census)
+                require_overlap(
+                    geometry, census, cov, field="sources.population.geojson", label="the census grid"
+                )
+            except MapInputError as exc:
+                raise InvalidJobRequest(exc.field, exc.reason) from exc
         elif pop.path is not None:
             _path(pop.path, "sources.population.path", allow_paths)
         else:
@@ -334,7 +343,7 @@ def validate_request(
         )
     except PhysicsInputError as exc:
         raise _prefixed("params", exc) from exc
-    _check_sources(req, data_dir, allow_paths)
+    _check_sources(req, data_dir, allow_paths, geometry)
     canon = req.model_dump(mode="json", exclude={"label"})
     canon["area"] = area_canon
     if req.base_version is None:

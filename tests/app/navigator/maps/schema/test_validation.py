@@ -112,3 +112,23 @@ def test_population_update_request():
     with pytest.raises(InvalidJobRequest) as ei:
         validate_request(with_population(spec.request, {"kind": "uniform"}, spec.key))
     assert ei.value.field == "sources.population.density_ppl_per_m2"
+
+
+def test_inline_census_that_misses_the_area_is_refused(datasets):
+    """An inline census grid whose coordinates are not in its declared CRS: refused naming the field."""
+    import json
+
+    doc = json.loads((datasets / "population" / "milan_istat2021_500m.geojson").read_text(encoding="utf-8"))
+    doc["features"] = doc["features"][:50]
+    doc["crs"]["properties"]["name"] = "EPSG:3857"
+    body = {
+        "area": {"bbox": [9.188, 45.463, 9.192, 45.466]},
+        "aircraft": "evo",
+        "cell_size_m": 20,
+        "sources": {"population": {"kind": "census", "geojson": doc}},
+    }
+    with pytest.raises(InvalidJobRequest) as ei:
+        validate_request(body)
+    assert ei.value.field == "sources.population.geojson"
+    assert ei.value.reason.startswith("the census grid does not overlap the requested area")
+    assert "in EPSG:3857" in ei.value.reason and "the area's is E -160..160 m" in ei.value.reason
