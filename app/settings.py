@@ -24,6 +24,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_API_HOST``                  ``api.host``                                ``127.0.0.1``
 ``CLOUDNAV_API_PORT``                  ``api.port``                                8000
 ``CLOUDNAV_API_MAX_BODY_BYTES``        ``api.max_body_bytes``                      1 048 576 (1 MiB)
+``CLOUDNAV_API_MAX_UPLOAD_BYTES``      ``api.max_upload_bytes``                    33 554 432 (32 MiB)
 ``CLOUDNAV_DEGRADED_RTT_MS``           ``fleet.degraded_rtt_ms``                   400
 ``CLOUDNAV_LOSS_TIMEOUT_S``            ``fleet.loss_timeout_s``                    1.5
 ``CLOUDNAV_PING_PERIOD_S``             ``fleet.ping_period_s``                     0.2
@@ -126,13 +127,16 @@ class ZenohSettings(BaseSettings):
 
 
 class ApiSettings(BaseSettings):
-    """Where the API listens, and the largest request body it reads (413 above it)."""
+    """Where the API listens, and the largest request body it reads (413 above it): ``max_body_bytes``
+    for every route but those that take layer documents (risk-map requests and population updates under
+    ``/api/v1/riskmaps``: a census GeoJSON is megabytes), which get ``max_upload_bytes``."""
 
     model_config = _config("CLOUDNAV_API_")
 
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     max_body_bytes: int = Field(default=1 << 20, gt=0)
+    max_upload_bytes: int = Field(default=32 << 20, gt=0)
 
 
 class FleetSettings(BaseSettings):

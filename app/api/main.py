@@ -113,7 +113,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     for router in ROUTERS:
         app.include_router(router)
-    app.add_middleware(BodyLimit, max_bytes=settings.api.max_body_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.api.max_body_bytes,
+                       max_upload_bytes=settings.api.max_upload_bytes)
     app.add_middleware(SecurityHeaders)  # outermost: a 413 of the body limit carries the headers too
     web = web_dir()
     for page in PAGES:

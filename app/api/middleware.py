@@ -36,35 +36,44 @@ SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
 TOO_LARGE = "payload_too_large"
 
 
-def _too_large(max_bytes: int) -> ApiError:
+#: the routes that take layer documents (risk-map requests, population updates): the upload limit
+UPLOAD_PREFIXES = ("/api/v1/riskmaps",)
+
+
+def _too_large(max_bytes: int, setting: str) -> ApiError:
     return ApiError(
         413,
         TOO_LARGE,
-        f"the request body is larger than {max_bytes} bytes (CLOUDNAV_API_MAX_BODY_BYTES)",
+        f"the request body is larger than {max_bytes} bytes ({setting})",
         reason=f"larger than {max_bytes} bytes",
         headers={"Connection": "close"},
     )
 
 
 class BodyLimit:
-    """413 for a request body over ``max_bytes``, declared (``Content-Length``) or streamed."""
+    """413 for a request body over the limit, declared (``Content-Length``) or streamed: ``max_bytes``,
+    or ``max_upload_bytes`` on the routes of :data:`UPLOAD_PREFIXES`."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, max_upload_bytes: int | None = None) -> None:
         self.app = app
-        self.max_bytes = max_bytes
+        self.default_max = max_bytes
+        self.upload_max = max_bytes if max_upload_bytes is None else max_upload_bytes
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        upload = str(scope.get("path", "")).startswith(UPLOAD_PREFIXES)
+        max_bytes = self.upload_max if upload else self.default_max
+        setting = "CLOUDNAV_API_MAX_UPLOAD_BYTES" if upload else "CLOUDNAV_API_MAX_BODY_BYTES"
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
                 try:
                     declared = int(value)
                 except ValueError:
                     break  # the server refuses a malformed length itself
-                if declared > self.max_bytes:
-                    await http_error_response(_too_large(self.max_bytes))(scope, receive, send)
+                if declared > max_bytes:
+                    await http_error_response(_too_large(max_bytes, setting))(scope, receive, send)
                     return
                 break
 
@@ -76,8 +85,8 @@ class BodyLimit:
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.max_bytes:
-                    raise _too_large(self.max_bytes)  # answered by the app's HTTPException handler
+                if received > max_bytes:
+                    raise _too_large(max_bytes, setting)  # answered by the app's HTTPException handler
             return message
 
         async def watched(message: Message) -> None:

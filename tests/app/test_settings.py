@@ -38,6 +38,7 @@ VALUES: dict[str, tuple[str, object]] = {
     "CLOUDNAV_API_HOST": ("0.0.0.0", "0.0.0.0"),
     "CLOUDNAV_API_PORT": ("8123", 8123),
     "CLOUDNAV_API_MAX_BODY_BYTES": ("2048", 2048),
+    "CLOUDNAV_API_MAX_UPLOAD_BYTES": ("4096", 4096),
     "CLOUDNAV_DEGRADED_RTT_MS": ("250", 250.0),
     "CLOUDNAV_LOSS_TIMEOUT_S": ("2.5", 2.5),
     "CLOUDNAV_PING_PERIOD_S": ("0.1", 0.1),

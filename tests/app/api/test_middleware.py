@@ -88,6 +88,22 @@ def test_the_limit_is_a_setting(tmp_path):
         assert r.status_code == 413 and "100 bytes" in r.json()["error"]["message"]
 
 
+def test_risk_map_routes_take_layer_documents_up_to_the_upload_limit(tmp_path):
+    """A census GeoJSON is megabytes: /riskmaps reads bodies up to max_upload_bytes, other routes do not."""
+    settings = offline_settings(tmp_path)
+    settings.api.max_body_bytes, settings.api.max_upload_bytes = 1000, 5000
+    doc = {"area": {"bbox": [9.18, 45.46, 9.19, 45.47]}, "aircraft": "phantom4", "label": "x" * 3000}
+    with TestClient(create_app(settings)) as c:
+        r = c.post("/api/v1/riskmaps", json=doc, headers=bearer())
+        assert r.status_code != 413, r.text  # read, then judged on its content
+        r = c.post("/api/v1/tokens", json={"name": "x" * 3000, "role": "viewer"}, headers=bearer())
+        assert r.status_code == 413 and "MAX_BODY_BYTES" in r.json()["error"]["message"]
+        doc["label"] = "x" * 6000
+        r = c.post("/api/v1/riskmaps", json=doc, headers=bearer())
+        assert r.status_code == 413
+        assert "5000 bytes (CLOUDNAV_API_MAX_UPLOAD_BYTES)" in r.json()["error"]["message"]
+
+
 def test_a_declared_length_over_the_limit_is_answered_without_reading_the_body():
     calls: list[str] = []
     sent: list[dict] = []
