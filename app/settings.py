@@ -28,7 +28,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_DEGRADED_RTT_MS``           ``fleet.degraded_rtt_ms``                   400
 ``CLOUDNAV_LOSS_TIMEOUT_S``            ``fleet.loss_timeout_s``                    1.5
 ``CLOUDNAV_PING_PERIOD_S``             ``fleet.ping_period_s``                     0.2
-``CLOUDNAV_WS_MIN_INTERVAL_S``         ``ws_min_interval_s``                       0.05
+``CLOUDNAV_WS_MIN_INTERVAL_S``         ``fleet.ws_min_interval_s``                 0.05
 ``CLOUDNAV_PERSIST_INTERVAL_S``        ``fleet.persist_interval_s``                2.0
 ``CLOUDNAV_HEALTH_TIMEOUT_S``          ``fleet.health_timeout_s``                  2.0
 ``CLOUDNAV_COMMAND_TIMEOUT_S``         ``fleet.command_timeout_s``                 5.0
@@ -150,6 +150,9 @@ class FleetSettings(BaseSettings):
     persist_interval_s: float = Field(default=2.0, gt=0)
     health_timeout_s: float = Field(default=2.0, gt=0)
     command_timeout_s: float = Field(default=5.0, gt=0, le=60)
+    ws_min_interval_s: float = Field(
+        default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
+    )
 
 
 class RiskMapSettings(BaseSettings):
@@ -207,10 +210,6 @@ class Settings(BaseSettings):
     )
     bootstrap_token: str | None = Field(
         default=None, description="an operator token created at start if absent"
-    )
-    # belongs in ``fleet``; stays here until app/api/routes/fleet.py (being rewritten) reads it there
-    ws_min_interval_s: float = Field(
-        default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
     )
     store: StoreSettings = Field(default_factory=StoreSettings)
     redis: RedisSettings = Field(default_factory=RedisSettings)

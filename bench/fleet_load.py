@@ -256,7 +256,7 @@ def main() -> int:
         publisher(args.publisher, args.ids.split(","), 10.0, args.seconds, args.identities)
         return 0
     rows = []
-    default_throttle = Settings().ws_min_interval_s
+    default_throttle = Settings().fleet.ws_min_interval_s
     plan = [(int(n), 0.0) for n in args.n.split(",")] + [
         (max(int(n) for n in args.n.split(",")), default_throttle)
     ]

@@ -217,4 +217,4 @@ async def fleet_stream(websocket: WebSocket, _: StreamReader) -> None:
     """Snapshot first, then deltas of the agents that changed (each agent at most every ws_min_interval_s),
     and events as they happen. Authenticate with ``?token=`` (4401 / 4403 close codes when refused)."""
     app = websocket.app
-    await serve_stream(websocket, FleetStream(app.state.fleet, app.state.settings.ws_min_interval_s))
+    await serve_stream(websocket, FleetStream(app.state.fleet, app.state.settings.fleet.ws_min_interval_s))
