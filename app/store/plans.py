@@ -22,14 +22,10 @@ __all__ = ["PlanRecord", "PlanStore", "RepairRecord"]
 
 
 @dataclass(frozen=True)
-class PlanRecord:
-    """A plan job (a :class:`JobRecord` of kind ``plan``) under the names of the plan resource."""
+class _JobView:
+    """What a plan and a repair read alike from their :class:`JobRecord`."""
 
     job: JobRecord
-
-    @property
-    def plan_id(self) -> str:
-        return self.job.job_id
 
     @property
     def status(self) -> str:
@@ -38,6 +34,35 @@ class PlanRecord:
     @property
     def progress(self) -> float:
         return plan_progress(self.job)
+
+    @property
+    def request(self) -> dict[str, Any]:
+        return self.job.request
+
+    @property
+    def created_unix_s(self) -> float:
+        return self.job.created_unix_s
+
+    @property
+    def updated_unix_s(self) -> float:
+        return self.job.updated_unix_s
+
+    @property
+    def result_key(self) -> str | None:
+        return self.job.result_key
+
+    @property
+    def error(self) -> dict[str, Any] | None:
+        return self.job.error
+
+
+@dataclass(frozen=True)
+class PlanRecord(_JobView):
+    """A plan job (a :class:`JobRecord` of kind ``plan``) under the names of the plan resource."""
+
+    @property
+    def plan_id(self) -> str:
+        return self.job.job_id
 
     @property
     def name(self) -> str:
@@ -56,26 +81,6 @@ class PlanRecord:
         return str(self.job.request.get("planner", "riskastar"))
 
     @property
-    def request(self) -> dict[str, Any]:
-        return self.job.request
-
-    @property
-    def created_unix_s(self) -> float:
-        return self.job.created_unix_s
-
-    @property
-    def updated_unix_s(self) -> float:
-        return self.job.updated_unix_s
-
-    @property
-    def result_key(self) -> str | None:
-        return self.job.result_key
-
-    @property
-    def error(self) -> dict[str, Any] | None:
-        return self.job.error
-
-    @property
     def summary(self) -> dict[str, Any] | None:
         return self.job.summary or None
 
@@ -86,10 +91,8 @@ class PlanRecord:
 
 
 @dataclass(frozen=True)
-class RepairRecord:
+class RepairRecord(_JobView):
     """A repair of a plan on a new map version (a :class:`JobRecord` of kind ``repair``)."""
-
-    job: JobRecord
 
     @property
     def repair_id(self) -> str:
@@ -100,36 +103,8 @@ class RepairRecord:
         return str(self.job.parent_id)
 
     @property
-    def status(self) -> str:
-        return self.job.state.value
-
-    @property
-    def progress(self) -> float:
-        return plan_progress(self.job)
-
-    @property
-    def request(self) -> dict[str, Any]:
-        return self.job.request
-
-    @property
     def base_revision(self) -> str:
         return str(self.job.meta.get("base_revision", ""))
-
-    @property
-    def created_unix_s(self) -> float:
-        return self.job.created_unix_s
-
-    @property
-    def updated_unix_s(self) -> float:
-        return self.job.updated_unix_s
-
-    @property
-    def result_key(self) -> str | None:
-        return self.job.result_key
-
-    @property
-    def error(self) -> dict[str, Any] | None:
-        return self.job.error
 
 
 class PlanStore:
