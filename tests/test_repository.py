@@ -4,6 +4,7 @@ data sets and the pages (CONVENTIONS §12)."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -45,8 +46,13 @@ def test_every_carried_source_has_its_licence_and_credit() -> None:
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-                    "-w", str(out), str(REPO)], check=True, capture_output=True, timeout=300)
+    had_build = (REPO / "build").exists()
+    try:
+        subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                        "-w", str(out), str(REPO)], check=True, capture_output=True, timeout=300)
+    finally:
+        if not had_build:  # setuptools builds in the source tree: leave the checkout as it was
+            shutil.rmtree(REPO / "build", ignore_errors=True)
     (whl,) = out.glob("cloudnav-*.whl")
     return whl
 
