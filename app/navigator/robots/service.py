@@ -183,7 +183,9 @@ class NavigatorService:
         if s is None:
             return
         try:
-            s.put(key, data)
+            # a path (a cancellation above all) is sent once per change: a congested queue on the way
+            # (a busy robot or API) must make the router wait, not drop it as Zenoh's default put does
+            s.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
         except Exception as exc:
             log.debug("put %s failed: %s", key, exc)
 
