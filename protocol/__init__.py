@@ -19,12 +19,14 @@ from protocol.keys import (
 )
 from protocol.link import LinkMonitor, LinkState, LinkThresholds
 from protocol.messages import (
+    MAX_MISSION_ITEMS,
     SCHEMA_VERSION,
     CommandAck,
     CommandRequest,
     CommandResult,
     Event,
     LinkReport,
+    MissionItemSpec,
     Ping,
     Pong,
     RobotCommand,
@@ -48,6 +50,7 @@ from protocol.robot import (
 
 __all__ = [
     "AGENT_KINDS",
+    "MAX_MISSION_ITEMS",
     "PREFIX",
     "SCHEMA_VERSION",
     "AgentKind",
@@ -59,6 +62,7 @@ __all__ = [
     "LinkReport",
     "LinkState",
     "LinkThresholds",
+    "MissionItemSpec",
     "NavGoal",
     "Ping",
     "Pong",

@@ -94,6 +94,11 @@ class UavTelemetry(Payload):
     autopilot_link_ok: bool = True
     link: LinkReport
     contingency: str | None = None  # the contingency being run, if any ("hold", "return", "land")
+    # the autopilot's mission progress (MISSION_CURRENT): current item, item count, state
+    # ("NOT_STARTED", "ACTIVE", "PAUSED", "COMPLETE", "NO_MISSION"); None when not reported
+    mission_seq: int | None = Field(default=None, ge=0)
+    mission_count: int | None = Field(default=None, ge=0)
+    mission_state: str | None = None
 
 
 class RobotTelemetry(Payload):
@@ -150,6 +155,13 @@ class UavCommand(enum.StrEnum):
     LAND = "land"
     HOLD = "hold"
     RETURN = "return"
+    # params: items (list of MissionItemSpec, 1..MAX_MISSION_ITEMS), verify (bool, default true:
+    # download after the upload and compare item by item)
+    MISSION_UPLOAD = "mission_upload"
+    MISSION_DOWNLOAD = "mission_download"  # ack data: items (list of MissionItemSpec)
+    MISSION_CLEAR = "mission_clear"
+    MISSION_SET_CURRENT = "mission_set_current"  # params: seq (0-based item index)
+    MISSION_START = "mission_start"  # params: first_item (default 0); arms first when disarmed
 
 
 class RobotCommand(enum.StrEnum):
@@ -192,3 +204,34 @@ class CommandAck(Payload):
     result: CommandResult
     message: str = ""
     t_unix_s: float
+    # command-specific results, e.g. {"count": 4} after an upload, {"items": [...]} after a download,
+    # {"mavlink_result": "MAV_MISSION_NO_SPACE"} when the autopilot rejected a mission
+    data: dict[str, Any] = Field(default_factory=dict)
+
+
+MAX_MISSION_ITEMS = 2000  # the most items one MISSION_UPLOAD may carry
+
+
+class MissionItemSpec(BaseModel):
+    """One mission item as the cloud sends it (MAVLink MISSION_ITEM_INT without seq / target ids).
+
+    ``frame`` is the MAV_FRAME (6 = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: ``alt_m`` above home;
+    5 / 0 = AMSL; 2 = MAV_FRAME_MISSION for items without a position). ``lat_deg``/``lon_deg`` are
+    WGS84 and travel as degrees × 1e7 integers. ``param4`` is usually the yaw in degrees; ``None``
+    sends NaN ("keep the current yaw").
+
+    >>> MissionItemSpec(command=16, lat_deg=45.06, lon_deg=7.66, alt_m=20.0).frame
+    6
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    command: int = Field(ge=0, le=65535)  # MAV_CMD id, e.g. 16 NAV_WAYPOINT, 22 NAV_TAKEOFF, 21 NAV_LAND
+    frame: int = Field(default=6, ge=0, le=255)
+    lat_deg: float = Field(ge=-90.0, le=90.0)
+    lon_deg: float = Field(ge=-180.0, le=180.0)
+    alt_m: float
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float | None = None
+    autocontinue: bool = True

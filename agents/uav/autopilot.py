@@ -11,7 +11,10 @@ Rules it follows (CONVENTIONS §8):
   ``autopilot != MAV_AUTOPILOT_INVALID``);
 * every COMMAND_LONG waits for its matching COMMAND_ACK, is retransmitted (``confirmation`` 1, 2)
   inside its timeout, and ends in a result, :class:`CommandRejected` or :class:`CommandTimeout`;
-* one reader thread owns the receive side; writes are serialised by a lock; ``close()`` joins.
+* one reader thread owns the receive side; writes are serialised by a lock; ``close()`` joins;
+* missions go through the mission protocol (:mod:`agents.uav.mission`): ``upload_mission``,
+  ``download_mission``, ``clear_mission``, ``set_mission_current``, ``start_mission``; the progress
+  (MISSION_CURRENT, MISSION_ITEM_REACHED) is in :meth:`Autopilot.state` and :meth:`Autopilot.on_mission`.
 
 Example
 -------
@@ -19,6 +22,8 @@ Example
 >>> ap.connect(timeout_s=10.0)                        # doctest: +SKIP
 >>> ap.arm(); ap.takeoff(30.0)                        # doctest: +SKIP
 >>> ap.state().alt_rel_m                              # doctest: +SKIP
+>>> ap.upload_mission([MissionItem(22, alt_m=20.0), MissionItem(21)])   # doctest: +SKIP
+>>> ap.start_mission()                                # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -42,11 +47,14 @@ from agents.uav.exceptions import (
     CommandTimeout,
     NotConnected,
 )
+from agents.uav.mission import MissionClient, MissionEvent, MissionItem, mission_state_name
 
 __all__ = [
     "PX4_AUTO_SUB_MODES",
     "PX4_MAIN_MODES",
     "Autopilot",
+    "MissionEvent",
+    "MissionItem",
     "VehicleState",
     "heartbeat_is_from_autopilot",
     "mode_name_from_heartbeat",
@@ -140,6 +148,12 @@ class VehicleState:
     and above mean sea level (``alt_amsl_m``); velocities NED in m/s; heading in degrees from
     north, clockwise. ``last_heartbeat_age_s`` is the age of the last *autopilot* heartbeat when
     the snapshot was taken.
+
+    Mission progress (None until the autopilot reports it): ``mission_seq`` is the current item
+    and ``mission_count`` the number of items (MISSION_CURRENT), ``mission_state`` the MISSION_STATE
+    name without its prefix (``"ACTIVE"``, ``"PAUSED"``, ``"COMPLETE"``…), ``last_item_reached``
+    the item of the last MISSION_ITEM_REACHED. Items count from 0 = the first real item (ArduPilot's
+    home item excluded).
     """
 
     lat_deg: float
@@ -158,6 +172,10 @@ class VehicleState:
     system_id: int
     autopilot: str
     last_heartbeat_age_s: float
+    mission_seq: int | None = None
+    mission_count: int | None = None
+    mission_state: str | None = None
+    last_item_reached: int | None = None
 
 
 class _Pending:
@@ -187,6 +205,9 @@ class Autopilot:
         Our component id (MAV_COMP_ID_ONBOARD_COMPUTER by default).
     target_system : int or None
         Accept only this autopilot system id; ``None`` locks onto the first autopilot heard.
+    mission_retry_interval_s, mission_max_retries : float, int
+        Mission-protocol waits: re-send after this long without an answer, give up after this many
+        silent waits in a row (:class:`agents.uav.mission.MissionClient`).
     """
 
     def __init__(
@@ -197,6 +218,8 @@ class Autopilot:
         heartbeat_timeout_s: float = 3.0,
         source_component: int = M.MAV_COMP_ID_ONBOARD_COMPUTER,
         target_system: int | None = None,
+        mission_retry_interval_s: float = 0.5,
+        mission_max_retries: int = 5,
     ) -> None:
         if heartbeat_timeout_s <= 0:
             raise ValueError(f"heartbeat_timeout_s must be > 0, got {heartbeat_timeout_s}")
@@ -221,11 +244,17 @@ class Autopilot:
             "vn_mps": 0.0, "ve_mps": 0.0, "vd_mps": 0.0, "heading_deg": math.nan,
             "armed": False, "mode": "UNKNOWN", "landed": True, "battery_pct": math.nan,
             "battery_v": math.nan, "autopilot": "generic",
+            "mission_seq": None, "mission_count": None, "mission_state": None, "last_item_reached": None,
         }
         self._home_amsl_m: float | None = None
         self._home_known = threading.Event()  # home AMSL altitude known (HOME_POSITION or position)
         self._extended_landed_seen = False
         self._last_own_hb = 0.0
+        self._mission_callbacks: list[Callable[[MissionEvent], None]] = []
+        self._mission = MissionClient(
+            self._send_to_target, self.command_long, lambda t: self.arm(timeout_s=t),
+            lambda: bool(self._f["armed"]), lambda: str(self._f["autopilot"]),
+            retry_interval_s=mission_retry_interval_s, max_retries=mission_max_retries)
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self, timeout_s: float = 10.0) -> None:
@@ -326,6 +355,15 @@ class Autopilot:
         """
         with self._lock:
             self._callbacks.append(callback)
+
+    def on_mission(self, callback: Callable[[MissionEvent], None]) -> None:
+        """Register ``callback(event)`` for mission progress, called from the reader thread.
+
+        ``event.kind`` is ``"current"`` when MISSION_CURRENT's (seq, total, state) changed and
+        ``"item_reached"`` on each MISSION_ITEM_REACHED. Exceptions are logged and swallowed.
+        """
+        with self._lock:
+            self._mission_callbacks.append(callback)
 
     # ------------------------------------------------------------------ commands
     def command_long(
@@ -457,7 +495,74 @@ class Autopilot:
         self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, [float(message_id), interval_us], timeout_s,
                           check=True)
 
+    # ------------------------------------------------------------------ missions
+    def upload_mission(self, items: Sequence[MissionItem], timeout_s: float = 30.0) -> None:
+        """Replace the vehicle's mission with ``items`` (MISSION_COUNT / MISSION_REQUEST_INT / MISSION_ACK).
+
+        A vehicle flying the old mission usually stops (PX4 holds); call :meth:`set_mission_current`
+        and :meth:`start_mission` to go on. Raises :class:`MissionRejected`, :class:`MissionTimeout`,
+        ``ValueError`` (an item fails :meth:`MissionItem.check`), :class:`NotConnected`.
+        """
+        self._require_connected()
+        self._mission.upload(items, timeout_s)
+        with self._lock:
+            self._f["last_item_reached"] = None  # it was an item of the old mission
+
+    def download_mission(self, timeout_s: float = 30.0) -> list[MissionItem]:
+        """The vehicle's current mission (MISSION_REQUEST_LIST / MISSION_REQUEST_INT / MISSION_ACK)."""
+        self._require_connected()
+        return self._mission.download(timeout_s)
+
+    def clear_mission(self, timeout_s: float = 5.0) -> None:
+        """Delete the vehicle's mission (MISSION_CLEAR_ALL)."""
+        self._require_connected()
+        self._mission.clear(timeout_s)
+        with self._lock:
+            self._f["last_item_reached"] = None
+
+    def set_mission_current(self, seq: int, timeout_s: float = 3.0) -> None:
+        """Make item ``seq`` current (MAV_CMD_DO_SET_MISSION_CURRENT, else MISSION_SET_CURRENT)."""
+        self._require_connected()
+        self._mission.set_current(seq, timeout_s)
+
+    def start_mission(self, first_item: int = 0, last_item: int = -1, timeout_s: float = 3.0) -> None:
+        """Arm if disarmed, then fly the mission from ``first_item`` (MAV_CMD_MISSION_START)."""
+        self._require_connected()
+        self._mission.start(first_item, last_item, timeout_s)
+
     # ------------------------------------------------------------------ internals
+    def _require_connected(self) -> None:
+        if self._conn is None or self._thread is None:
+            raise NotConnected(f"autopilot client on {self.url!r} is not connected")
+
+    def _send_to_target(self, build: Callable[[Any, int, int], object]) -> None:
+        self._send(lambda: build(self._conn.mav, self._target_system, self._target_component))
+
+    def _on_mission_message(self, msg: Any, mtype: str) -> MissionEvent | None:
+        """Track MISSION_CURRENT / MISSION_ITEM_REACHED (lock held); the event to report, if any."""
+        f = self._f
+        off = self._mission.offset()
+        if mtype == "MISSION_ITEM_REACHED":
+            seq = max(int(msg.seq) - off, 0)
+            f["last_item_reached"] = seq
+            return MissionEvent("item_reached", seq, f["mission_count"], f["mission_state"])
+        if mtype != "MISSION_CURRENT":
+            return None
+        state = mission_state_name(int(getattr(msg, "mission_state", 0)))
+        total = int(getattr(msg, "total", 0))
+        if state == "NO_MISSION" or total == 65535:
+            count: int | None = 0
+        elif total == 0:
+            count = None  # not supported by this autopilot
+        else:
+            count = total
+        seq = max(int(msg.seq) - off, 0)
+        new = (seq, count, state)
+        if new == (f["mission_seq"], f["mission_count"], f["mission_state"]):
+            return None
+        f["mission_seq"], f["mission_count"], f["mission_state"] = new
+        return MissionEvent("current", seq, count, state)
+
     def _is_wanted_autopilot_heartbeat(self, msg: Any) -> bool:
         if msg.get_type() != "HEARTBEAT" or not heartbeat_is_from_autopilot(msg):
             return False
@@ -521,9 +626,19 @@ class Autopilot:
         if self._target_system and src != self._target_system:
             return
         changed = True
+        mission_event: MissionEvent | None = None
+        if mtype.startswith("MISSION_"):
+            target = getattr(msg, "target_system", 0)
+            target_comp = getattr(msg, "target_component", 0)
+            if target not in (0, self.source_system) or target_comp not in (0, self.source_component):
+                return
+            self._mission.feed(msg)
         with self._lock:
             f = self._f
-            if mtype == "HEARTBEAT":
+            if mtype in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
+                mission_event = self._on_mission_message(msg, mtype)
+                changed = mission_event is not None
+            elif mtype == "HEARTBEAT":
                 if not self._is_wanted_autopilot_heartbeat(msg) or msg.get_srcComponent() != (
                         self._target_component or msg.get_srcComponent()):
                     return
@@ -578,11 +693,19 @@ class Autopilot:
                 return
             snapshot = self._snapshot_locked()
             callbacks = list(self._callbacks)
+            mission_callbacks = list(self._mission_callbacks) if mission_event is not None else []
         for cb in callbacks:
             try:
                 cb(snapshot)
             except Exception:
                 _log.exception("on_state callback failed")
+        if mission_event is None:
+            return
+        for mcb in mission_callbacks:
+            try:
+                mcb(mission_event)
+            except Exception:
+                _log.exception("on_mission callback failed")
 
     def _snapshot_locked(self) -> VehicleState:
         f = self._f
@@ -592,7 +715,8 @@ class Autopilot:
             vn_mps=f["vn_mps"], ve_mps=f["ve_mps"], vd_mps=f["vd_mps"], heading_deg=f["heading_deg"],
             armed=f["armed"], mode=f["mode"], landed=f["landed"], battery_pct=f["battery_pct"],
             battery_v=f["battery_v"], system_id=self._target_system, autopilot=f["autopilot"],
-            last_heartbeat_age_s=age,
+            last_heartbeat_age_s=age, mission_seq=f["mission_seq"], mission_count=f["mission_count"],
+            mission_state=f["mission_state"], last_item_reached=f["last_item_reached"],
         )
 
 

@@ -11,6 +11,9 @@ __all__ = [
     "AutopilotTimeout",
     "CommandRejected",
     "CommandTimeout",
+    "MissionError",
+    "MissionRejected",
+    "MissionTimeout",
     "NotConnected",
 ]
 
@@ -71,6 +74,53 @@ class CommandTimeout(AutopilotError):
     def __init__(self, command: int, timeout_s: float) -> None:
         super().__init__(f"no COMMAND_ACK for {_command_name(command)} within {timeout_s:.1f} s")
         self.command = command
+        self.timeout_s = timeout_s
+
+
+class MissionError(AutopilotError):
+    """Base class of the failures of a mission-protocol transaction (``agents.uav.mission``)."""
+
+
+class MissionRejected(MissionError):
+    """The autopilot ended a mission transaction with a MISSION_ACK other than MAV_MISSION_ACCEPTED.
+
+    Parameters
+    ----------
+    operation : str
+        The transaction: ``"upload"``, ``"download"`` or ``"clear"``.
+    result_name : str
+        Name of the MAV_MISSION_RESULT, e.g. ``"MAV_MISSION_NO_SPACE"``.
+
+    >>> str(MissionRejected("upload", "MAV_MISSION_NO_SPACE"))
+    'mission upload rejected by the autopilot: MAV_MISSION_NO_SPACE'
+    """
+
+    def __init__(self, operation: str, result_name: str) -> None:
+        super().__init__(f"mission {operation} rejected by the autopilot: {result_name}")
+        self.operation = operation
+        self.result_name = result_name
+
+
+class MissionTimeout(MissionError):
+    """A mission transaction got no answer in time (after its retries) and was abandoned.
+
+    Parameters
+    ----------
+    operation : str
+        The transaction: ``"upload"``, ``"download"``, ``"clear"`` or ``"set_current"``.
+    stage : str
+        What was awaited, e.g. ``"MISSION_REQUEST for item 3"``.
+    timeout_s : float
+        The time waited, in seconds (the per-item wait times the retries, or the total budget).
+
+    >>> str(MissionTimeout("upload", "MISSION_ACK", 2.5))
+    'mission upload timed out waiting for MISSION_ACK (2.5 s)'
+    """
+
+    def __init__(self, operation: str, stage: str, timeout_s: float) -> None:
+        super().__init__(f"mission {operation} timed out waiting for {stage} ({timeout_s:.1f} s)")
+        self.operation = operation
+        self.stage = stage
         self.timeout_s = timeout_s
 
 
