@@ -20,7 +20,22 @@ What it does
 * the mission protocol: upload (MISSION_COUNT -> MISSION_REQUEST_INT* -> MISSION_ACK, with
   request retransmission and a transaction timeout), download (MISSION_REQUEST_LIST), clear,
   set current, MISSION_CURRENT and MISSION_ITEM_REACHED, mission / fence / rally types stored;
-* answers TIMESYNC.
+* answers TIMESYNC;
+* wind (:class:`sim.uav.wind.Wind`, ``SimConfig.wind``, :meth:`MavlinkVehicleServer.set_wind`)
+  drifting the vehicle (model in :mod:`sim.uav.vehicle`), reported as WIND_COV (1 Hz; the common
+  dialect has no WIND message, that one is ArduPilot's): the true air velocity at the vehicle, NED,
+  ``var_horiz`` the gust variance;
+* battery drain and the PX4-like battery failsafe: STATUSTEXT warning below BAT_LOW_THR, the
+  COM_LOW_BAT_ACT action (RTL / LAND / warn) below BAT_CRIT_THR, visible in HEARTBEAT;
+* failure injection (:meth:`MavlinkVehicleServer.inject_failure` / ``clear_failure``, and
+  MAV_CMD_INJECT_FAILURE when SYS_FAILURE_EN = 1, else DENIED): ``link_loss`` (FAILURE_UNIT_SYSTEM_
+  MAVLINK_SIGNAL / OFF: nothing sent, everything received dropped; the NAV_DLL_ACT failsafe after
+  COM_DL_LOSS_T), ``low_battery`` (FAILURE_UNIT_SYSTEM_BATTERY / WRONG: the charge set just below
+  BAT_CRIT_THR, as PX4's default SYS_FAIL_BAT_LVL), ``motor_failure`` (FAILURE_UNIT_SYSTEM_MOTOR /
+  OFF: an uncontrolled descent to the ground, :attr:`MavlinkVehicleServer.last_impact`);
+  FAILURE_TYPE_OK clears a unit's failure; other units / types are UNSUPPORTED.
+
+Durations (link loss, COM_DL_LOSS_T) are in simulated seconds.
 
 The vehicle itself is the pure model in :mod:`sim.uav.vehicle`; this module only adds I/O and
 a clock. ``speedup`` runs simulated time faster than the wall clock (like PX4_SIM_SPEED_FACTOR);
@@ -40,13 +55,16 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim.uav import vehicle as vh
+from sim.uav.wind import CALM, Wind
 
-__all__ = ["DEFAULT_PORT", "MavlinkVehicleServer", "SimConfig", "px4_custom_mode_of"]
+__all__ = ["DEFAULT_PORT", "FailureKind", "MavlinkVehicleServer", "SimConfig", "px4_custom_mode_of"]
 
 _log = logging.getLogger(__name__)
 M = mavlink2
@@ -105,6 +123,7 @@ _DEFAULT_INTERVALS_S: dict[int, float] = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.5,
     M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_WIND_COV: 1.0,
 }
 
 # PX4 parameters served; float ones map onto MulticopterParams fields
@@ -122,17 +141,39 @@ _FLOAT_PARAMS: dict[str, str] = {
     "COM_DISARM_PRFLT": "disarm_preflight_s",
     "BAT1_V_CHARGED": "cell_full_v",
     "BAT1_V_EMPTY": "cell_empty_v",
+    "BAT_LOW_THR": "low_battery_frac",
+    "BAT_CRIT_THR": "critical_battery_frac",
+    "COM_DL_LOSS_T": "dll_timeout_s",
+}
+# integer PX4 parameters that map onto MulticopterParams fields
+_INT_MODEL_PARAMS: dict[str, str] = {
+    "BAT1_N_CELLS": "battery_cells",
+    "COM_LOW_BAT_ACT": "low_battery_action",
+    "NAV_DLL_ACT": "dll_action",
 }
 
 _MISSION_TIMEOUT_S = 2.5     # a stalled upload is abandoned after this (PX4: ~2.5 s)
 _MISSION_RETRY_S = 0.5       # MISSION_REQUEST_INT retransmission interval
 
 
+class FailureKind(Enum):
+    """Failures :meth:`MavlinkVehicleServer.inject_failure` can inject."""
+
+    LINK_LOSS = "link_loss"
+    LOW_BATTERY = "low_battery"
+    MOTOR_FAILURE = "motor_failure"
+
+
 @dataclass(frozen=True)
 class SimConfig:
-    """Identity and link settings of one simulated vehicle.
+    """Identity, link, environment and failure-injection settings of one simulated vehicle.
 
-    ``home_*`` is the WGS84 origin of the local ENU frame (altitude AMSL, metres).
+    ``home_*`` is the WGS84 origin of the local ENU frame (altitude AMSL, metres). ``wind`` is the
+    wind at start (meteorological: ``Wind.from_deg`` is where it blows from). ``failure_injection``
+    is the initial SYS_FAILURE_EN (MAV_CMD_INJECT_FAILURE is DENIED unless it is 1; the Python
+    :meth:`MavlinkVehicleServer.inject_failure` is not gated). ``link_loss_duration_s`` is how long
+    a link loss injected over MAVLink lasts when the command's param4 does not say (simulated s);
+    ``motor_failure_descent`` the descent a MAVLink motor failure starts.
     """
 
     system_id: int = 1
@@ -147,8 +188,15 @@ class SimConfig:
     physics_rate_hz: float = 50.0
     speedup: float = 1.0
     params: vh.MulticopterParams = field(default_factory=vh.MulticopterParams)
+    wind: Wind = CALM
+    failure_injection: bool = False
+    link_loss_duration_s: float = 10.0
+    motor_failure_descent: vh.DescentKind = vh.DescentKind.BALLISTIC
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "motor_failure_descent", vh.DescentKind(self.motor_failure_descent))
+        if not self.link_loss_duration_s > 0:
+            raise ValueError(f"link_loss_duration_s must be > 0, got {self.link_loss_duration_s}")
         if not 1 <= self.system_id <= 255:
             raise ValueError(f"system_id must be in 1..255, got {self.system_id}")
         if not self.physics_rate_hz > 0 or not self.speedup > 0:
@@ -178,8 +226,11 @@ class _UdpLink:
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.peer = target
+        self.muted = False  # link loss: nothing leaves
 
     def write(self, buf: bytes) -> None:
+        if self.muted:
+            return
         with contextlib.suppress(OSError):
             self.sock.sendto(buf, self.peer)
 
@@ -223,8 +274,15 @@ class MavlinkVehicleServer:
         self._recent_acks: dict[tuple[int, int, int], tuple[float, int]] = {}
         self._int_params: dict[str, int] = {
             "MAV_SYS_ID": config.system_id, "MAV_COMP_ID": config.component_id, "MAV_TYPE": 2,
-            "SYS_AUTOSTART": 4001, "COM_RC_IN_MODE": 1, "BAT1_N_CELLS": self.params.battery_cells,
+            "SYS_AUTOSTART": 4001, "COM_RC_IN_MODE": 1, "SYS_FAILURE_EN": int(config.failure_injection),
         }
+        self._int_params.update({name: int(getattr(self.params, attr))
+                                 for name, attr in _INT_MODEL_PARAMS.items()})
+        self._wind = config.wind
+        self._failures: dict[FailureKind, dict[str, Any]] = {}
+        self._link_loss_until_s: float | None = None
+        self._seen_warning = vh.BatteryWarning.NONE
+        self._seen_impact: vh.Impact | None = None
         self.on_message: Callable[[Any], None] | None = None  # test hook: every received message
 
     # ------------------------------------------------------------------ lifecycle
@@ -282,14 +340,114 @@ class MavlinkVehicleServer:
             return
         self._last_step_wall = now
         with self._state_lock:
-            self._state = vh.step(self._state, self.params, dt_wall * self.config.speedup)
+            self._state = vh.step(self._state, self.params, dt_wall * self.config.speedup, self._wind)
             s = self._state
+        self._announce(s)
         if s.mission_reached_seq != self._last_reached and s.mission_reached_seq >= 0:
             self._last_reached = s.mission_reached_seq
             self.mav.mission_item_reached_send(s.mission_reached_seq)
         if s.mission_current != self._last_current and s.mission:
             self._last_current = s.mission_current
             self._send_message(M.MAVLINK_MSG_ID_MISSION_CURRENT)
+
+    def _announce(self, s: vh.VehicleState) -> None:
+        """STATUSTEXT for what the model did on its own: battery warnings / failsafes, an impact."""
+        if s.battery_warning != self._seen_warning:
+            rising = s.battery_warning > self._seen_warning
+            self._seen_warning = s.battery_warning
+            if rising and s.battery_warning == vh.BatteryWarning.LOW:
+                self.statustext("Low battery level! Return advised", M.MAV_SEVERITY_WARNING)
+            elif rising and s.battery_warning == vh.BatteryWarning.CRITICAL:
+                action = {vh.LowBatteryAction.RTL: "Executing RTL", vh.LowBatteryAction.LAND: "Landing",
+                          vh.LowBatteryAction.WARN: "Land now!"}[self.params.low_battery_action]
+                self.statustext(f"Critical battery level! {action}", M.MAV_SEVERITY_CRITICAL)
+        if s.impact is not None and s.impact is not self._seen_impact:
+            self._seen_impact = s.impact
+            self.statustext(f"Ground impact at {s.impact.speed_mps:.1f} m/s", M.MAV_SEVERITY_EMERGENCY)
+        if self._link_loss_until_s is not None and s.time_s >= self._link_loss_until_s:
+            self.clear_failure(FailureKind.LINK_LOSS)
+
+    # ------------------------------------------------------------------ environment & failures
+    @property
+    def wind(self) -> Wind:
+        """The wind now acting on the vehicle."""
+        return self._wind
+
+    def set_wind(self, speed_mps: float, from_deg: float, gust_mps: float = 0.0, *,
+                 gust_period_s: float = 8.0, rng: np.random.Generator | None = None) -> Wind:
+        """Change the wind while running: ``speed_mps`` blowing FROM ``from_deg`` (meteorological,
+        degrees clockwise from north), gusts of ``gust_mps`` (a sinusoid of ``gust_period_s``, or
+        random ones drawn from ``rng``, see :class:`sim.uav.wind.Wind`). Returns the new wind."""
+        if rng is None:
+            wind = Wind(float(speed_mps), float(from_deg), float(gust_mps), float(gust_period_s))
+        else:
+            wind = Wind.gusty(float(speed_mps), float(from_deg), float(gust_mps), rng,
+                              gust_period_s=gust_period_s)
+        self._wind = wind
+        return wind
+
+    @property
+    def active_failures(self) -> dict[FailureKind, dict[str, Any]]:
+        """The injected failures still active, with their parameters."""
+        return dict(self._failures)
+
+    @property
+    def last_impact(self) -> vh.Impact | None:
+        """Where the last uncontrolled descent hit the ground (``lat_deg``, ``lon_deg``, ``speed_mps``,
+        ``time_s`` (simulated), plus the failure point), or None."""
+        return self.state().impact
+
+    def inject_failure(self, kind: FailureKind | str, **params: Any) -> None:
+        """Inject a failure (not gated by SYS_FAILURE_EN: the caller is the test harness).
+
+        * ``link_loss``, ``duration_s=None``: the vehicle stops sending and drops what it receives
+          for ``duration_s`` simulated seconds (None: until :meth:`clear_failure`); it goes on
+          flying; after COM_DL_LOSS_T the NAV_DLL_ACT failsafe (``params.dll_action``) runs.
+        * ``low_battery``, ``fraction=critical - 0.01``: the battery is set to ``fraction``; the
+          warnings and the COM_LOW_BAT_ACT failsafe follow.
+        * ``motor_failure``, ``descent="ballistic"`` (or ``"glide"``, ``"parachute"``),
+          ``descent_rate_mps=None``: an uncontrolled descent; at the ground the vehicle is landed and
+          disarmed and :attr:`last_impact` says where; commands are refused until cleared.
+        """
+        kind = FailureKind(kind)
+        allowed = {FailureKind.LINK_LOSS: {"duration_s"}, FailureKind.LOW_BATTERY: {"fraction"},
+                   FailureKind.MOTOR_FAILURE: {"descent", "descent_rate_mps"}}[kind]
+        if unknown := set(params) - allowed:
+            raise TypeError(f"{kind.value}: unknown parameters {sorted(unknown)}, allowed {sorted(allowed)}")
+        if kind == FailureKind.LINK_LOSS:
+            duration = params.get("duration_s")
+            if duration is not None and not float(duration) > 0:
+                raise ValueError(f"duration_s must be > 0, got {duration}")
+            with self._state_lock:
+                self._state = vh.set_link_lost(self._state, True)
+                now_s = self._state.time_s
+            self._link_loss_until_s = None if duration is None else now_s + float(duration)
+            self._link.muted = True
+        elif kind == FailureKind.LOW_BATTERY:
+            fraction = float(params.get("fraction", max(0.0, self.params.critical_battery_frac - 0.01)))
+            with self._state_lock:
+                self._state = vh.set_battery_fraction(self._state, fraction)
+        else:
+            descent = vh.DescentKind(params.get("descent", vh.DescentKind.BALLISTIC))
+            with self._state_lock:
+                self._state = vh.inject_motor_failure(self._state, self.params, descent,
+                                                      params.get("descent_rate_mps"))
+            self.statustext(f"Motor failure! Uncontrolled {descent.value} descent", M.MAV_SEVERITY_EMERGENCY)
+        self._failures[kind] = dict(params)
+
+    def clear_failure(self, kind: FailureKind | str) -> None:
+        """End an injected failure (the link comes back, the motor works again; a battery set low
+        stays as it is, only the failure is no longer listed). Clearing an inactive one is a no-op."""
+        kind = FailureKind(kind)
+        if kind == FailureKind.LINK_LOSS:
+            self._link_loss_until_s = None
+            self._link.muted = False
+            with self._state_lock:
+                self._state = vh.set_link_lost(self._state, False)
+        elif kind == FailureKind.MOTOR_FAILURE:
+            with self._state_lock:
+                self._state = vh.clear_motor_failure(self._state)
+        self._failures.pop(kind, None)
 
     def _next_deadline(self) -> float:
         return min(self._next_send.values(), default=self._clock())
@@ -324,23 +482,28 @@ class MavlinkVehicleServer:
             if s.armed:
                 base |= M.MAV_MODE_FLAG_SAFETY_ARMED
             status = M.MAV_STATE_ACTIVE if s.armed else M.MAV_STATE_STANDBY
+            if s.motor_failure is not None and not s.on_ground:
+                status = M.MAV_STATE_EMERGENCY
+            elif s.armed and s.battery_warning == vh.BatteryWarning.CRITICAL:
+                status = M.MAV_STATE_CRITICAL
             mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, px4_custom_mode_of(s.mode),
                                status)
         elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             volt_mv = int(vh.battery_voltage_v(s, p) * 1000)
-            current_ca = 1500 if (s.armed and not s.on_ground) else (200 if s.armed else 50)
+            current_ca = _current_ca(s, p)
             mav.sys_status_send(_SENSORS, _SENSORS, _SENSORS, 250, volt_mv, current_ca,
                                 round(s.battery_frac * 100), 0, 0, 0, 0, 0, 0)
         elif msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
             cell_mv = int(vh.battery_voltage_v(s, p) / p.battery_cells * 1000)
             cells = [cell_mv] * min(p.battery_cells, 10) + [65535] * (10 - min(p.battery_cells, 10))
             charge = (M.MAV_BATTERY_CHARGE_STATE_CRITICAL if s.battery_frac < p.critical_battery_frac
-                      else M.MAV_BATTERY_CHARGE_STATE_LOW if s.battery_frac < 0.15
+                      else M.MAV_BATTERY_CHARGE_STATE_LOW if s.battery_frac < p.low_battery_frac
                       else M.MAV_BATTERY_CHARGE_STATE_OK)
-            remaining_s = int(s.battery_frac * p.hover_endurance_s)
+            drain = vh.battery_drain_per_s(s, p) if s.armed and not s.on_ground else 1.0 / p.hover_endurance_s
+            remaining_s = int(s.battery_frac / drain)  # at the present rate (hovering when not flying)
             consumed_mah = int((1.0 - s.battery_frac) * 5000)
             mav.battery_status_send(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, cells,
-                                    1500 if s.armed and not s.on_ground else 50, consumed_mah, -1,
+                                    _current_ca(s, p), consumed_mah, -1,
                                     round(s.battery_frac * 100), remaining_s, charge)
         elif msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             hdg = round(math.degrees(s.heading_rad) * 100) % 36000
@@ -384,6 +547,10 @@ class MavlinkVehicleServer:
             else:
                 mstate = M.MISSION_STATE_PAUSED if s.mission_current > 0 else M.MISSION_STATE_NOT_STARTED
             mav.mission_current_send(seq, total, mstate, 1 if s.mode == vh.FlightMode.MISSION else 2)
+        elif msg_id == M.MAVLINK_MSG_ID_WIND_COV:
+            we, wn = self._wind.velocity_enu_mps(s.time_s)  # the air's velocity, reported NED
+            mav.wind_cov_send(int(self._boot_ms() * 1000), wn, we, 0.0, self._wind.gust_variance_m2ps2, 0.0,
+                              alt, 0.0, 0.0)
         elif msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             sysid = self.config.system_id
             mav.autopilot_version_send(_CAPABILITIES, (1 << 24) | (15 << 16) | (0 << 8) | 255, 0, 0, 0,
@@ -401,6 +568,8 @@ class MavlinkVehicleServer:
                 return
             except OSError:
                 return
+            if self._link.muted:
+                continue  # link loss: what arrives is lost
             self._link.peer = addr  # answer whoever talks to us
             try:
                 msgs = self.mav.parse_buffer(data) or []
@@ -531,7 +700,31 @@ class MavlinkVehicleServer:
             return int(vh.CommandResult.ACCEPTED), lambda: self._send_message(version_id)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(_int(p[0], -1), p[1] if math.isfinite(p[1]) else 0.0), None
+        if cmd == M.MAV_CMD_INJECT_FAILURE:
+            return self._inject_from_mavlink(_int(p[0], -1), _int(p[1], -1), p[3])
         return int(vh.CommandResult.UNSUPPORTED), None
+
+    def _inject_from_mavlink(self, unit: int, ftype: int, duration_s: float
+                             ) -> tuple[int, Callable[[], object] | None]:
+        """MAV_CMD_INJECT_FAILURE as PX4's failure injector: gated by SYS_FAILURE_EN, acked before it acts."""
+        if self._int_params.get("SYS_FAILURE_EN", 0) != 1:
+            self.statustext("Failure injection disabled (SYS_FAILURE_EN=0)", M.MAV_SEVERITY_WARNING)
+            return int(vh.CommandResult.DENIED), None
+        kinds = {M.FAILURE_UNIT_SYSTEM_MOTOR: (FailureKind.MOTOR_FAILURE, M.FAILURE_TYPE_OFF),
+                 M.FAILURE_UNIT_SYSTEM_BATTERY: (FailureKind.LOW_BATTERY, M.FAILURE_TYPE_WRONG),
+                 M.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL: (FailureKind.LINK_LOSS, M.FAILURE_TYPE_OFF)}
+        if unit not in kinds or ftype not in (M.FAILURE_TYPE_OK, kinds[unit][1]):
+            return int(vh.CommandResult.UNSUPPORTED), None
+        kind = kinds[unit][0]
+        if ftype == M.FAILURE_TYPE_OK:
+            return int(vh.CommandResult.ACCEPTED), lambda: self.clear_failure(kind)
+        params: dict[str, Any] = {}
+        if kind == FailureKind.LINK_LOSS:
+            params["duration_s"] = duration_s if math.isfinite(duration_s) and duration_s > 0 else (
+                self.config.link_loss_duration_s)
+        elif kind == FailureKind.MOTOR_FAILURE:
+            params["descent"] = self.config.motor_failure_descent
+        return int(vh.CommandResult.ACCEPTED), lambda: self.inject_failure(kind, **params)
 
     def _enu_or_none(self, lat: float, lon: float) -> tuple[float | None, float | None]:
         if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0.0 and lon == 0.0):
@@ -541,6 +734,9 @@ class MavlinkVehicleServer:
 
     def _reposition(self, p: list[float]) -> int:
         s = self.state()
+        if s.motor_failure is not None:
+            self.statustext("Command failed: motor failure", M.MAV_SEVERITY_CRITICAL)
+            return int(vh.CommandResult.FAILED)
         if not s.armed or s.on_ground:
             return int(vh.CommandResult.TEMPORARILY_REJECTED)
         e, n = self._enu_or_none(p[4], p[5])
@@ -615,9 +811,13 @@ class MavlinkVehicleServer:
                 ivalue = struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
             if name == "BAT1_N_CELLS" and ivalue < 1:
                 return
+            if name in _INT_MODEL_PARAMS:
+                try:
+                    self.params = dataclasses.replace(self.params, **{_INT_MODEL_PARAMS[name]: ivalue})
+                except ValueError as exc:
+                    self.statustext(f"{name}: {exc}"[:50], M.MAV_SEVERITY_WARNING)
+                    return
             self._int_params[name] = ivalue
-            if name == "BAT1_N_CELLS":
-                self.params = dataclasses.replace(self.params, battery_cells=ivalue)
         else:
             return
         self._send_param(names.index(name))
@@ -734,6 +934,13 @@ class MavlinkVehicleServer:
 
     def _mission_ack(self, peer: tuple[int, int], result: int, mission_type: int) -> None:
         self.mav.mission_ack_send(peer[0], peer[1], result, mission_type)
+
+
+def _current_ca(s: vh.VehicleState, p: vh.MulticopterParams) -> int:
+    """Battery current (cA): 15 A hovering, scaled with the drain rate; 2 A armed on the ground."""
+    if s.armed and not s.on_ground:
+        return round(1500 * vh.battery_drain_per_s(s, p) * p.hover_endurance_s)
+    return 200 if s.armed else 50
 
 
 def _int(x: float, default: int = 0) -> int:
