@@ -2,68 +2,21 @@
 
 from __future__ import annotations
 
-import socket
 import struct
-import time
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Callable
 
 import pytest
 from pymavlink.dialects.v20 import common as mav2
 
-from sim.uav import MavlinkVehicleServer, SimConfig
+from sim.uav import MavlinkVehicleServer
+from tests.sim.uav.conftest import Peer
 
 pytestmark = pytest.mark.integration
 
 
-class Peer:
-    """A ground station on a plain UDP socket listening where the sim sends (``udpin``)."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.1)
-        self.port = int(self.sock.getsockname()[1])
-        self.addr: tuple[str, int] | None = None
-        self.mav = mav2.MAVLink(self, srcSystem=250, srcComponent=190)
-        self.raw: list[bytes] = []
-
-    def write(self, buf: bytes) -> None:
-        assert self.addr is not None
-        self.sock.sendto(buf, self.addr)
-
-    def collect(self, seconds: float, types: set[str] | None = None) -> list[Any]:
-        out: list[Any] = []
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                data, self.addr = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            self.raw.append(data)
-            out += [m for m in self.mav.parse_buffer(data) or [] if types is None or m.get_type() in types]
-        return out
-
-    def first(self, mtype: str, timeout_s: float = 2.0) -> Any:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            msgs = self.collect(0.05, {mtype})
-            if msgs:
-                return msgs[0]
-        raise AssertionError(f"no {mtype} within {timeout_s} s")
-
-
 @pytest.fixture
-def link() -> Iterator[tuple[MavlinkVehicleServer, Peer]]:
-    peer = Peer()
-    server = MavlinkVehicleServer(SimConfig(target_port=peer.port, system_id=5))
-    server.start()
-    try:
-        peer.first("HEARTBEAT")
-        yield server, peer
-    finally:
-        server.stop()
-        peer.sock.close()
+def link(sim_link: Callable[..., tuple[MavlinkVehicleServer, Peer]]) -> tuple[MavlinkVehicleServer, Peer]:
+    return sim_link(system_id=5)
 
 
 def test_mavlink2_heartbeat_identity_and_rates(link: tuple[MavlinkVehicleServer, Peer]) -> None:
