@@ -496,27 +496,31 @@ class Autopilot:
                           check=True)
 
     # ------------------------------------------------------------------ missions
-    def upload_mission(self, items: Sequence[MissionItem], timeout_s: float = 30.0) -> None:
+    def upload_mission(self, items: Sequence[MissionItem], timeout_s: float = 30.0, *,
+                       mission_type: int = M.MAV_MISSION_TYPE_MISSION) -> None:
         """Replace the vehicle's mission with ``items`` (MISSION_COUNT / MISSION_REQUEST_INT / MISSION_ACK).
 
         A vehicle flying the old mission usually stops (PX4 holds); call :meth:`set_mission_current`
         and :meth:`start_mission` to go on. Raises :class:`MissionRejected`, :class:`MissionTimeout`,
         ``ValueError`` (an item fails :meth:`MissionItem.check`), :class:`NotConnected`.
+        ``mission_type`` 1 / 2 uploads a geofence / rally points instead (MAV_MISSION_TYPE).
         """
         self._require_connected()
-        self._mission.upload(items, timeout_s)
+        self._mission.upload(items, timeout_s, mission_type=mission_type)
         with self._lock:
             self._f["last_item_reached"] = None  # it was an item of the old mission
 
-    def download_mission(self, timeout_s: float = 30.0) -> list[MissionItem]:
+    def download_mission(self, timeout_s: float = 30.0, *,
+                         mission_type: int = M.MAV_MISSION_TYPE_MISSION) -> list[MissionItem]:
         """The vehicle's current mission (MISSION_REQUEST_LIST / MISSION_REQUEST_INT / MISSION_ACK)."""
         self._require_connected()
-        return self._mission.download(timeout_s)
+        return self._mission.download(timeout_s, mission_type=mission_type)
 
-    def clear_mission(self, timeout_s: float = 5.0) -> None:
-        """Delete the vehicle's mission (MISSION_CLEAR_ALL)."""
+    def clear_mission(self, timeout_s: float = 5.0, *,
+                      mission_type: int = M.MAV_MISSION_TYPE_MISSION) -> None:
+        """Delete the vehicle's mission (MISSION_CLEAR_ALL; ``mission_type`` 255 = every type)."""
         self._require_connected()
-        self._mission.clear(timeout_s)
+        self._mission.clear(timeout_s, mission_type=mission_type)
         with self._lock:
             self._f["last_item_reached"] = None
 
