@@ -63,12 +63,12 @@ class Peer:
         texts: list[Any] = []
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            for m in self.collect(0.05, {"COMMAND_ACK", "STATUSTEXT"}):
-                if m.get_type() == "STATUSTEXT":
-                    texts.append(m)
-                elif m.command == command:
-                    texts += self.collect(0.15, {"STATUSTEXT"})
-                    return m, texts
+            batch = self.collect(0.05, {"COMMAND_ACK", "STATUSTEXT"})
+            texts += [m for m in batch if m.get_type() == "STATUSTEXT"]
+            acks = [m for m in batch if m.get_type() == "COMMAND_ACK" and m.command == command]
+            if acks:
+                texts += self.collect(0.15, {"STATUSTEXT"})
+                return acks[0], texts
         raise AssertionError(f"no COMMAND_ACK for {command} within {timeout_s} s")
 
     def set_int_param(self, name: str, value: int) -> Any:
