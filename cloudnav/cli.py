@@ -248,6 +248,15 @@ def cmd_sim_uav(args: argparse.Namespace) -> int:
     from sim.uav.runner import run_uav_sim
 
     lat, lon, alt = _floats(args.home, 3, "--home")
+    wind = None
+    if args.wind:
+        from sim.uav.wind import Wind
+
+        values = _floats(args.wind, 3 if args.wind.count(",") >= 2 else 2, "--wind")
+        try:
+            wind = Wind(speed_mps=values[0], from_deg=values[1], gust_mps=(*values, 0.0)[2])
+        except ValueError as exc:
+            raise CliError(f"--wind: {exc}") from None
     stop = threading.Event()
     t = threading.Thread(
         target=run_uav_sim,
@@ -261,6 +270,8 @@ def cmd_sim_uav(args: argparse.Namespace) -> int:
             target_host=args.target_host,
             target_port=args.port,
             speedup=args.speedup,
+            wind=wind,
+            failure_injection=args.failure_injection,
         ),
         name="uav-sim",
     )
@@ -564,6 +575,10 @@ def build_parser() -> argparse.ArgumentParser:
     su.add_argument("--target-host", default="127.0.0.1")
     su.add_argument("--port", type=int, default=14540, help="UDP port the vehicle sends to")
     su.add_argument("--speedup", type=float, default=1.0)
+    su.add_argument("--wind", default=None, metavar="SPEED,FROM_DEG[,GUST]",
+                    help="wind m/s blowing FROM FROM_DEG (meteorological, clockwise from north), gusts m/s")
+    su.add_argument("--failure-injection", action="store_true",
+                    help="SYS_FAILURE_EN=1: accept MAV_CMD_INJECT_FAILURE (motor, battery, MAVLink link)")
     su.set_defaults(func=cmd_sim_uav)
 
     ne = sub.add_parser("netem", help="TCP link emulator with delay and outages")

@@ -6,6 +6,7 @@ import threading
 
 from sim.uav.mavlink_server import DEFAULT_PORT, MavlinkVehicleServer, SimConfig
 from sim.uav.vehicle import MulticopterParams
+from sim.uav.wind import CALM, Wind
 
 __all__ = ["run_uav_sim", "udp_port_for_instance"]
 
@@ -35,6 +36,8 @@ def run_uav_sim(
     physics_rate_hz: float = 50.0,
     speedup: float = 1.0,
     params: MulticopterParams | None = None,
+    wind: Wind | None = None,
+    failure_injection: bool = False,
     ready: threading.Event | None = None,
     server_out: list[MavlinkVehicleServer] | None = None,
 ) -> None:
@@ -58,6 +61,10 @@ def run_uav_sim(
         Simulated seconds per wall-clock second.
     params : MulticopterParams, optional
         Vehicle performance (defaults to a PX4-like quadrotor).
+    wind : Wind, optional
+        Wind at start (calm by default; meteorological: ``Wind.from_deg`` is where it blows from).
+    failure_injection : bool
+        Initial SYS_FAILURE_EN: accept MAV_CMD_INJECT_FAILURE (PX4 denies it unless enabled).
     ready : threading.Event, optional
         Set once the socket is bound.
     server_out : list, optional
@@ -69,6 +76,7 @@ def run_uav_sim(
         target_port=udp_port_for_instance(instance) if target_port is None else int(target_port),
         physics_rate_hz=physics_rate_hz, speedup=speedup,
         params=params if params is not None else MulticopterParams(),
+        wind=wind if wind is not None else CALM, failure_injection=failure_injection,
     )
     server = MavlinkVehicleServer(config)
     if server_out is not None:
