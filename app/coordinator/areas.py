@@ -17,10 +17,11 @@ the centre, plus the margin) are within 3e-6 relative of the geodesic ones (≤ 
 
 Polygons
 --------
-Rounded ends and corners are polygons with 16 segments per quarter circle whose vertices lie on a circle
-of radius ``margin / cos(pi / 64)``, so the polygon *contains* the exact buffer (a corridor must not be
-smaller than promised) and its area exceeds the exact ``2 L m + pi m²`` by at most ``0.1 %`` of the caps'
-``pi m²`` (``64 tan(pi / 64) / pi - 1``).
+The buffer is a polygon with 16 segments per quarter circle, built with the radius
+``m' = margin / cos(pi / 64)`` so that its edges are tangent to (outside) the exact rounded buffer: the
+polygon *contains* the exact buffer (a corridor must not be smaller than promised) and no point of its
+outline is farther than ``m' - m = 0.12 %`` of the margin from it. For a segment of length ``L`` its area
+is ``2 L m' + 64 tan(pi / 64) m²``: at most 0.12 % above the exact ``2 L m + pi m²``.
 
 >>> a = operational_area((45.0, 7.0), (45.0, 7.01), 100.0)
 >>> a.contains(45.0, 7.005), a.contains(45.002, 7.005)
@@ -77,7 +78,7 @@ def local_frame(centre_lat_deg: float, centre_lon_deg: float) -> GridFrame:
     return GridFrame.centred(1, 1, 1.0, float(centre_lat_deg), float(centre_lon_deg))
 
 
-def check_latlon(points: Sequence[Sequence[float]], name: str) -> NDArray[np.float64]:
+def check_latlon(points: Sequence[Sequence[float]] | NDArray[Any], name: str) -> NDArray[np.float64]:
     """``(N, 2)`` array of WGS84 ``(lat_deg, lon_deg)`` points; ``ValueError`` (naming ``name``) if empty,
     not pairs, not finite or beyond 85° of latitude."""
     a = np.asarray(points, dtype=np.float64)
@@ -94,7 +95,7 @@ def bbox_centre(latlon: NDArray[np.float64]) -> LatLon:
             float(latlon[:, 1].min() + latlon[:, 1].max()) / 2.0)
 
 
-def wgs84_to_xy(frame: GridFrame, points: Sequence[Sequence[float]]) -> NDArray[np.float64]:
+def wgs84_to_xy(frame: GridFrame, points: Sequence[Sequence[float]] | NDArray[Any]) -> NDArray[np.float64]:
     """``(N, 2)`` east/north metres of WGS84 ``(lat_deg, lon_deg)`` points in ``frame``'s plane.
 
     >>> wgs84_to_xy(local_frame(45.0, 7.0), []).shape          # degenerate: no point

@@ -30,6 +30,7 @@ import itertools
 import json
 import math
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -76,14 +77,14 @@ _VOLUME_QUAD_SEGS = 8
 _A = OperationalIntentState
 #: Our mission states (and monitoring conditions) -> ASTM F3548 ``OperationalIntentState``. ``uploading``
 #: is a mission not yet flying (an in-flight update is still ``active``); the ASTM names are accepted too.
-INTENT_STATES: Mapping[str, OperationalIntentState] = {
+INTENT_STATES: Mapping[str, OperationalIntentState] = MappingProxyType({
     "planned": _A.Accepted,
     "uploading": _A.Accepted,
     "active": _A.Activated,
     "deviating": _A.Nonconforming,
     "emergency": _A.Contingent,
     **{s.value: s for s in OperationalIntentState},
-}
+})
 
 
 # ---------------------------------------------------------------------------------------------- volumes

@@ -226,7 +226,7 @@ class Timetable:
         xy, cum, _ = self._vertices
         s = min(max(float(progress_m), 0.0), float(cum[-1]))
         if len(cum) == 1:
-            return xy[0].copy()
+            return np.array(xy[0], dtype=np.float64)
         return np.array([np.interp(s, cum, xy[:, 0]), np.interp(s, cum, xy[:, 1])])
 
     def point_at(self, progress_m: float) -> LatLon:
