@@ -297,13 +297,16 @@ class Autopilot:
                 conn.close()
             raise
         self._stop.clear()
+        self._mission.reopen()
         self._thread = threading.Thread(target=self._reader, name=f"autopilot-reader-{self.url}", daemon=True)
         self._thread.start()
         self._request_streams()
 
     def close(self) -> None:
-        """Stop the reader thread (joined) and close the link. Idempotent."""
+        """Stop the reader thread (joined) and close the link; a running mission transaction raises
+        :class:`NotConnected`. Idempotent."""
         self._stop.set()
+        self._mission.close()
         thread, self._thread = self._thread, None
         if thread is not None:
             thread.join(timeout=5.0)

@@ -47,7 +47,7 @@ from typing import Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from agents.uav.exceptions import CommandRejected, MissionRejected, MissionTimeout
+from agents.uav.exceptions import CommandRejected, MissionRejected, MissionTimeout, NotConnected
 
 __all__ = [
     "GLOBAL_FRAMES",
@@ -74,6 +74,8 @@ _TRANSACTION_TYPES = frozenset({
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
     "MISSION_ITEM",
 })
+
+_CLOSED = object()  # put into the inbox by close(): the waiting transaction ends at once
 
 # build(mav, target_system, target_component) sends one message
 Sender = Callable[[Callable[[Any, int, int], object]], None]
@@ -262,6 +264,20 @@ class MissionClient:
         self._current = threading.Condition()
         self._current_wire_seq: int | None = None
         self._total: int | None = None
+        self._closed = threading.Event()
+
+    def close(self) -> None:
+        """End a running transaction with :class:`NotConnected` (the link is going away)."""
+        self._closed.set()
+        inbox = self._inbox
+        if inbox is not None:
+            inbox.put(_CLOSED)
+        with self._current:
+            self._current.notify_all()
+
+    def reopen(self) -> None:
+        """Accept transactions again after :meth:`close` (the link was connected again)."""
+        self._closed.clear()
 
     # ------------------------------------------------------------------ receive side
     def feed(self, msg: Any) -> None:
@@ -473,8 +489,11 @@ class MissionClient:
                 if remaining <= 0:
                     raise MissionTimeout("set_current", f"MISSION_CURRENT with seq {seq}", timeout_s)
                 with self._current:
-                    if self._current.wait_for(lambda: self._current_wire_seq == wire_seq,
-                                              timeout=min(self.retry_interval_s, remaining)):
+                    if self._current.wait_for(
+                            lambda: self._current_wire_seq == wire_seq or self._closed.is_set(),
+                            timeout=min(self.retry_interval_s, remaining)):
+                        if self._closed.is_set():
+                            raise NotConnected("link closed during a mission transaction")
                         return
 
     def start(self, first_item: int = 0, last_item: int = -1, timeout_s: float = 3.0) -> None:
@@ -512,6 +531,8 @@ class MissionClient:
         inbox: queue.Queue[Any] = queue.Queue()
         self._inbox = inbox
         try:
+            if self._closed.is_set():
+                raise NotConnected(f"link closed: mission {operation} not started")
             yield inbox
         finally:
             self._inbox = None
@@ -522,9 +543,12 @@ class MissionClient:
         if remaining <= 0:
             return None
         try:
-            return inbox.get(timeout=min(self.retry_interval_s, remaining))
+            msg = inbox.get(timeout=min(self.retry_interval_s, remaining))
         except queue.Empty:
             return None
+        if msg is _CLOSED:
+            raise NotConnected("link closed during a mission transaction")
+        return msg
 
     def _silent(self, silent: int, operation: str, stage: str, deadline: float, timeout_s: float) -> int:
         """Count one silent wait; raise :class:`MissionTimeout` when retries or time are used up."""

@@ -25,7 +25,7 @@ from agents.common import AgentLinkConfig
 from agents.uav.agent import UavAgent, mission_upload_timeout_s
 from agents.uav.autopilot import Autopilot, MissionEvent, MissionItem, VehicleState
 from agents.uav.contingency import ContingencyAction, ContingencyPolicy
-from agents.uav.exceptions import CommandRejected, MissionRejected, MissionTimeout
+from agents.uav.exceptions import CommandRejected, MissionRejected, MissionTimeout, NotConnected
 from agents.uav.mission import first_mismatch
 from protocol import CommandRequest, CommandResult, Event, MissionItemSpec, UavTelemetry, decode, encode
 from sim.uav import MavlinkVehicleServer, SimConfig
@@ -515,6 +515,35 @@ def test_silent_vehicle_gives_mission_timeout_after_retries() -> None:
         types = [m.get_type() for m in peer.received]
         assert types.count("MISSION_COUNT") == 4 and types.count("MISSION_REQUEST_LIST") == 4
         assert types.count("MISSION_CLEAR_ALL") == 2
+    finally:
+        ap.close()
+        peer.close()
+
+
+def test_close_ends_a_waiting_transaction_with_not_connected() -> None:
+    port = free_udp_port()
+    peer = FakePeer(port, hb_type=mav2.MAV_TYPE_QUADROTOR, autopilot=mav2.MAV_AUTOPILOT_PX4)
+    ap = Autopilot(f"udpin:127.0.0.1:{port}", mission_retry_interval_s=1.0, mission_max_retries=10)
+    errors: list[BaseException] = []
+
+    def upload() -> None:
+        try:
+            ap.upload_mission(survey(), timeout_s=20.0)
+        except BaseException as exc:
+            errors.append(exc)
+
+    try:
+        ap.connect(timeout_s=3.0)
+        worker = threading.Thread(target=upload)
+        worker.start()
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        ap.close()
+        worker.join(timeout=5.0)
+        assert not worker.is_alive() and time.monotonic() - t0 < 1.5
+        assert len(errors) == 1 and isinstance(errors[0], NotConnected)
+        with pytest.raises(NotConnected):
+            ap.download_mission()
     finally:
         ap.close()
         peer.close()
