@@ -33,7 +33,8 @@ What it does
   COM_DL_LOSS_T), ``low_battery`` (FAILURE_UNIT_SYSTEM_BATTERY / WRONG: the charge set just below
   BAT_CRIT_THR, as PX4's default SYS_FAIL_BAT_LVL), ``motor_failure`` (FAILURE_UNIT_SYSTEM_MOTOR /
   OFF: an uncontrolled descent to the ground, :attr:`MavlinkVehicleServer.last_impact`);
-  FAILURE_TYPE_OK clears a unit's failure; other units / types are UNSUPPORTED.
+  FAILURE_TYPE_OK clears a unit's failure; other units / types are UNSUPPORTED. HEARTBEAT's
+  system_status is MAV_STATE_EMERGENCY while falling, MAV_STATE_CRITICAL armed on a critical battery.
 
 Durations (link loss, COM_DL_LOSS_T) are in simulated seconds.
 
