@@ -12,6 +12,7 @@ from app.coordinator.intent import (
     keep_out_mask,
     timetables_conflict,
     track_separation,
+    unix_s_of,
     volumes_of,
 )
 from app.coordinator.machine import (
@@ -55,5 +56,6 @@ __all__ = [
     "priority_of",
     "timetables_conflict",
     "track_separation",
+    "unix_s_of",
     "volumes_of",
 ]

@@ -256,9 +256,10 @@ def keep_out_mask(higher: Sequence[Timetable], window_unix_s: tuple[float, float
                   separation_s: float, frame: GridFrame) -> NDArray[np.bool_]:
     """Cells of a planner's grid to keep out of while flying during ``window_unix_s``.
 
-    ``frame`` is the grid's :class:`~app.navigation.frame.GridFrame` (with a WGS84 anchor, as the risk
-    map's); the mask has ``frame.shape`` in the frame's row order (row 0 north for a risk grid), so it can
-    be combined cell by cell with the risk grid (e.g. ``risk[mask] = FORBIDDEN``).
+    ``frame`` is the grid's :class:`~app.navigation.frame.GridFrame` with a WGS84 anchor (the risk map's
+    ``MapGeometry.frame`` or ``planning_frame``: the same cells); the mask has ``frame.shape`` in the
+    frame's row order (row 0 north for a risk grid), so it can be combined cell by cell with the risk
+    grid (e.g. ``risk[mask] = FORBIDDEN``).
 
     A cell is marked when its centre is within ``separation_m`` of the part of a higher-priority path its
     vehicle is expected to fly (airborne: from take-off to landing) during
