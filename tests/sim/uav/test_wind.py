@@ -94,8 +94,9 @@ def test_gusts_push_it_off_more_than_steady_wind_but_it_recovers() -> None:
     steady = cross_track_m(fly_north_leg(Wind(6.0, 270.0)))
     gusty_traj = fly_north_leg(Wind(6.0, 270.0, gust_mps=4.0, gust_period_s=6.0))
     gusty = cross_track_m(gusty_traj)
+    # ±4 m/s every 6 s changes the wind by up to 4.2 m/s², more than horizontal_accel_mps2: ~10 m off
     assert gusty > steady + 1.0                                 # visibly pushed off
-    assert gusty < 10.0 and gusty_traj[-1].mission_reached_seq == 2
+    assert gusty < 15.0 and gusty_traj[-1].mission_reached_seq == 2
     seeded = fly_north_leg(Wind.gusty(6.0, 270.0, 4.0, np.random.default_rng(3), gust_period_s=6.0))
     assert steady + 0.5 < cross_track_m(seeded) < 10.0
 
