@@ -25,6 +25,8 @@ environment variable                   setting                                  
 ``CLOUDNAV_API_PORT``                  ``api.port``                                8000
 ``CLOUDNAV_API_MAX_BODY_BYTES``        ``api.max_body_bytes``                      1 048 576 (1 MiB)
 ``CLOUDNAV_API_MAX_UPLOAD_BYTES``      ``api.max_upload_bytes``                    33 554 432 (32 MiB)
+``CLOUDNAV_API_RATE_PER_MIN``          ``api.rate_per_min``                        120
+``CLOUDNAV_API_RATE_BURST``            ``api.rate_burst``                          30
 ``CLOUDNAV_DEGRADED_RTT_MS``           ``fleet.degraded_rtt_ms``                   400
 ``CLOUDNAV_LOSS_TIMEOUT_S``            ``fleet.loss_timeout_s``                    1.5
 ``CLOUDNAV_PING_PERIOD_S``             ``fleet.ping_period_s``                     0.2
@@ -41,6 +43,22 @@ environment variable                   setting                                  
 ``CLOUDNAV_NAVIGATOR_SCAN_TIMEOUT_S``  ``robots.navigator_scan_timeout_s``         2.0
 ``CLOUDNAV_NAVIGATOR_SEED``            ``robots.navigator_seed``                   none
 ``CLOUDNAV_NAV_WS_MIN_INTERVAL_S``     ``robots.nav_ws_min_interval_s``            0.1
+``CLOUDNAV_MISSION_MONITOR_HZ``        ``missions.monitor_hz``                     1
+``CLOUDNAV_MISSION_LEASE_S``           ``missions.lease_s``                        5
+``CLOUDNAV_MISSION_AREA_MARGIN_M``     ``missions.area_margin_m``                  300
+``CLOUDNAV_MISSION_ALONG_TRACK_M``     ``missions.along_track_m``                  200
+``CLOUDNAV_MISSION_CROSS_TRACK_M``     ``missions.cross_track_m``                  40
+``CLOUDNAV_MISSION_SEPARATION_M``      ``missions.separation_m``                   100
+``CLOUDNAV_MISSION_SEPARATION_S``      ``missions.separation_s``                   30
+``CLOUDNAV_MISSION_PRIORITIES``        ``missions.priorities`` (JSON object)       by mission type
+``CLOUDNAV_MISSION_PLANNER``           ``missions.planner``                        ``riskrrtx``
+``CLOUDNAV_MISSION_PLAN_DEADLINE_S``   ``missions.plan_deadline_s``                20
+``CLOUDNAV_MISSION_AIRCRAFT``          ``missions.aircraft``                       ``evo``
+``CLOUDNAV_MISSION_CRUISE_SPEED_MPS``  ``missions.cruise_speed_mps``               10
+``CLOUDNAV_MISSION_TURN_RADIUS_M``     ``missions.turn_radius_m``                  20
+``CLOUDNAV_MISSION_CELL_SIZE_M``       ``missions.cell_size_m``                    10
+``CLOUDNAV_MISSION_MAP_SOURCES``       ``missions.map_sources`` (JSON object)      the Helsinki OSM sources
+``CLOUDNAV_MISSION_UPLOAD_TIMEOUT_S``  ``missions.upload_timeout_s``               30
 =====================================  ==========================================  ==========================
 
 (:data:`ENV_NAMES` is this table as data; a test keeps the two equal.) The on-board agents have their own
@@ -69,6 +87,7 @@ __all__ = [
     "ApiSettings",
     "CelerySettings",
     "FleetSettings",
+    "MissionSettings",
     "RedisSettings",
     "RiskMapSettings",
     "RobotNavSettings",
@@ -137,6 +156,8 @@ class ApiSettings(BaseSettings):
     port: int = Field(default=8000, ge=1, le=65535)
     max_body_bytes: int = Field(default=1 << 20, gt=0)
     max_upload_bytes: int = Field(default=32 << 20, gt=0)
+    rate_per_min: int = Field(default=120, gt=0, description="mutating requests per token per minute")
+    rate_burst: int = Field(default=30, gt=0, description="mutating requests a token may make at once")
 
 
 class FleetSettings(BaseSettings):
@@ -199,6 +220,51 @@ class RobotNavSettings(BaseSettings):
         return default_datasets_dir() / "maps"
 
 
+def _default_priorities() -> dict[str, int]:
+    from app.coordinator.priorities import DEFAULT_PRIORITIES
+
+    return dict(DEFAULT_PRIORITIES)
+
+
+def _default_map_sources() -> dict[str, Any]:
+    return {
+        "population": {"kind": "osm_buildings", "hour": 10.0},
+        "buildings": {"kind": "osm", "dataset": "helsinki_osm"},
+        "no_fly": [{"kind": "demo", "dataset": "helsinki_demo_zones"}],
+        "coverage": {"kind": "antennas", "spacing_m": 600.0},
+    }
+
+
+class MissionSettings(BaseSettings):
+    """Drone missions: the Coordination Manager's monitoring, areas, priorities and separation (thesis
+    §2.2.1), and what each mission's Navigation Manager plans with (§2.2.2)."""
+
+    model_config = _config("CLOUDNAV_MISSION_")
+
+    monitor_hz: float = Field(default=1.0, gt=0, le=20, description="monitoring rate of each active mission")
+    lease_s: float = Field(default=5.0, gt=0, le=120,
+                           description="a mission's monitor lease in Redis; another replica takes over "
+                                       "after it")
+    area_margin_m: float = Field(default=300.0, gt=0, le=20_000,
+                                 description="operational area: the start-goal corridor widened by this")
+    along_track_m: float = Field(default=200.0, gt=0, description="along-track tolerance of the timetable")
+    cross_track_m: float = Field(default=40.0, gt=0, description="cross-track tolerance of the plan")
+    separation_m: float = Field(default=100.0, ge=0,
+                                description="horizontal separation from higher priorities")
+    separation_s: float = Field(default=30.0, ge=0, description="time separation from higher priorities")
+    priorities: dict[str, int] = Field(default_factory=_default_priorities,
+                                       description="priority of each mission type (higher wins)")
+    planner: str = Field(default="riskrrtx", description="offline planner of a mission")
+    plan_deadline_s: float = Field(default=20.0, gt=0, le=600)
+    aircraft: str = Field(default="evo", description="aircraft of a vehicle whose request names none")
+    cruise_speed_mps: float = Field(default=10.0, gt=0, le=100)
+    turn_radius_m: float = Field(default=20.0, gt=0, le=5000, description="Dubins smoothing radius")
+    cell_size_m: float = Field(default=10.0, gt=0, le=1000, description="risk-map cell of a mission's area")
+    map_sources: dict[str, Any] = Field(default_factory=_default_map_sources,
+                                        description="the risk-map sources of a mission's area")
+    upload_timeout_s: float = Field(default=30.0, gt=0, le=120)
+
+
 class Settings(BaseSettings):
     """Everything the cloud processes (API, workers, navigator) need, in groups."""
 
@@ -219,6 +285,7 @@ class Settings(BaseSettings):
     fleet: FleetSettings = Field(default_factory=FleetSettings)
     riskmap: RiskMapSettings = Field(default_factory=RiskMapSettings)
     robots: RobotNavSettings = Field(default_factory=RobotNavSettings)
+    missions: MissionSettings = Field(default_factory=MissionSettings)
 
     def resolved_datasets_dir(self) -> Path:
         """``datasets_dir``, else the data sets carried by the checkout or the installed package."""

@@ -15,10 +15,11 @@ from typing import Any
 
 from celery import shared_task
 
+from app.navigator.jobs import PLAN_TASK, REPAIR_TASK
 from workers.celery_app import WorkerResources, retrying
 
 
-@shared_task(bind=True, name="cloudnav.plan", acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
+@shared_task(bind=True, name=PLAN_TASK, acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
 def plan(self: Any, plan_id: str) -> str | None:
     """Plan ``plan_id``; return the key of its result file (None if the request could not be served)."""
     from app.navigator.uav.jobs import PlanWork
@@ -27,7 +28,7 @@ def plan(self: Any, plan_id: str) -> str | None:
     return retrying(self, res.runner().run, plan_id, PlanWork.of(res.store(), res.settings))
 
 
-@shared_task(bind=True, name="cloudnav.plan_repair", acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
+@shared_task(bind=True, name=REPAIR_TASK, acks_late=True, reject_on_worker_lost=True)  # type: ignore[untyped-decorator]
 def repair(self: Any, repair_id: str) -> str | None:
     """Repair a plan on a new map version from its kept state; return the key of the repair's result."""
     from app.navigator.uav.jobs import RepairWork

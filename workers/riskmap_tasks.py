@@ -15,9 +15,8 @@ from typing import Any
 
 from celery import shared_task
 
+from app.navigator.jobs import RISKMAP_TASK as TASK_NAME
 from workers.celery_app import WorkerResources, retrying
-
-TASK_NAME = "cloudnav.riskmap.build"
 
 
 @shared_task(  # type: ignore[untyped-decorator]

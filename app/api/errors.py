@@ -36,6 +36,13 @@ from starlette.exceptions import HTTPException, WebSocketException
 from starlette.requests import Request
 from starlette.websockets import WebSocket, WebSocketState
 
+from app.coordinator.exceptions import (
+    MissionError,
+    MissionNotFound,
+    MissionRefused,
+    MissionRequestInvalid,
+    VehicleUnavailable,
+)
 from app.fleet.pki import AgentAlreadyEnrolled, AgentNotEnrolled, AgentRevoked, PkiError
 from app.navigation.exceptions import (
     GoalBlocked,
@@ -139,11 +146,21 @@ def _cause(exc: Exception) -> str:
     return str(getattr(exc, "cause", "invalid"))
 
 
+def _own_code(exc: Exception) -> str:
+    return str(getattr(exc, "code", "invalid"))
+
+
 #: Every typed domain error the API may meet: its HTTP status and ``code`` (a string, or a function of the
 #: exception when the error carries its own stable id). Looked up along the exception's MRO, so a subclass
 #: not listed answers as its nearest listed base; ``tests/app/api/test_errors.py`` checks that every class
 #: of the domain ``exceptions`` modules is listed.
 DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]]] = {
+    # app.coordinator (missions): the code is the error's own (vehicle_busy, unknown_mission_type …)
+    MissionRequestInvalid: (422, _own_code),
+    MissionNotFound: (404, _own_code),
+    VehicleUnavailable: (409, _own_code),
+    MissionRefused: (409, _own_code),
+    MissionError: (409, _own_code),
     # app.navigator.maps (risk-map jobs)
     InvalidJobRequest: (422, "invalid_riskmap_request"),
     InvalidTransition: (409, "invalid_job_transition"),

@@ -23,7 +23,7 @@ from app.api.auth import Role, hash_token, issue_token
 from app.api.errors import EXCEPTION_HANDLERS
 from app.api.metrics import Metrics
 from app.api.middleware import BodyLimit, SecurityHeaders
-from app.api.routes import agents, fleet, plans, riskmaps, robot_nav, system
+from app.api.routes import agents, fleet, missions, plans, riskmaps, robot_nav, system
 from app.fleet.service import FleetService
 from app.resources import web_dir
 from app.settings import Settings
@@ -38,7 +38,8 @@ BOOTSTRAP_NAME = "bootstrap operator"
 PAGES = ("dashboard", "riskmap", "plans", "robots")
 
 #: Every router of the API, in the order of the OpenAPI document.
-ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.router, robot_nav.router)
+ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.router, missions.router,
+           robot_nav.router)
 
 #: Swagger UI's assets, served by the ``/static`` mount (``web/static/vendor/swagger-ui``, with its licence).
 SWAGGER_UI = "/static/vendor/swagger-ui"

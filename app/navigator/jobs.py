@@ -33,6 +33,9 @@ from typing import Any, Protocol
 __all__ = [
     "ALLOWED",
     "CHANNEL_PREFIX",
+    "PLAN_TASK",
+    "REPAIR_TASK",
+    "RISKMAP_TASK",
     "InMemoryJobPublisher",
     "InvalidTransition",
     "JobKind",
@@ -221,6 +224,13 @@ def advance(
         updated_unix_s=now_unix_s,
         **changes,
     )
+
+
+# ------------------------------------------------------------------------------------- task names
+#: the Celery task of each job kind (the workers register these names; the API and the managers send them)
+RISKMAP_TASK = "cloudnav.riskmap.build"
+PLAN_TASK = "cloudnav.plan"
+REPAIR_TASK = "cloudnav.plan_repair"
 
 
 # ------------------------------------------------------------------------------------- progress channel

@@ -12,6 +12,13 @@ from app.api.schemas.fleet import (
     RobotCommandCreate,
     UavCommandCreate,
 )
+from app.api.schemas.missions import (
+    MissionCreate,
+    MissionEventPublic,
+    MissionPublic,
+    MissionSummaryPublic,
+    PriorityPublic,
+)
 from app.api.schemas.plans import (
     PlanCreate,
     PlannerPublic,
@@ -42,6 +49,10 @@ __all__ = [
     "HealthPublic",
     "IdentityPublic",
     "LinkPublic",
+    "MissionCreate",
+    "MissionEventPublic",
+    "MissionPublic",
+    "MissionSummaryPublic",
     "NavGoalPublic",
     "NavSnapshotPublic",
     "PlanCreate",
@@ -49,6 +60,7 @@ __all__ = [
     "PlanSummaryPublic",
     "PlannerPublic",
     "PopulationCreate",
+    "PriorityPublic",
     "RepairCreate",
     "RepairPublic",
     "RevokedPublic",

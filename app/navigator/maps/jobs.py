@@ -10,7 +10,8 @@ repository (atomic, content-addressed) and registers the version.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,9 @@ __all__ = [
     "JobState",
     "RiskMapWork",
     "advance",
+    "revive_if_stale",
     "stats_summary",
+    "submit_riskmap_job",
 ]
 
 
@@ -98,3 +101,51 @@ class RiskMapWork:
             summary=summary,
         )
         return JobOutcome(version_id, summary)
+
+
+# ------------------------------------------------------------------------------------- submission
+def submit_riskmap_job(store: Store, settings: Settings, enqueue: Callable[[str], None],
+                       body: dict[str, Any]) -> JobRecord:
+    """Validate a risk-map request and record its job (the id is the content hash of its inputs): a new or
+    previously failed job is handed to ``enqueue``; a stored one comes back as it is, a stale one (a queued
+    job nobody took, a running one whose worker stopped beating for ``riskmap.stale_after_s``) is
+    re-enqueued. Raises :class:`~app.navigator.maps.exceptions.InvalidJobRequest` naming the field.
+    """
+    from app.navigator.maps.exceptions import InvalidJobRequest
+
+    spec = validate_request(body, settings.riskmap.limits(), data_dir=settings.resolved_datasets_dir())
+    jobs = RiskJobStore(store)
+    repo = RiskMapRepository(settings.data_dir / "riskmaps")
+    if spec.base_version is not None and not repo.exists(spec.base_version):
+        raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")
+    job, fresh = jobs.submit(spec.key, spec.request, spec.label, spec.base_version)
+    if fresh:
+        enqueue(job.job_id)
+        return job
+    return revive_if_stale(jobs, enqueue, job, settings.riskmap.stale_after_s)
+
+
+def revive_if_stale(jobs: RiskJobStore, enqueue: Callable[[str], None], job: JobRecord,
+                    limit_s: float) -> JobRecord:
+    """Re-enqueue a running job whose worker stopped beating for ``limit_s`` seconds, or a queued one
+    nobody took for that long; the job after it."""
+    now = time.time()
+    if job.state is JobState.RUNNING and (job.heartbeat_unix_s or job.updated_unix_s) < now - limit_s:
+        new = jobs.update(
+            job.job_id,
+            lambda j: (
+                advance(j, JobState.QUEUED, now, phase="re-enqueued: worker heartbeat stale")
+                if j.state is JobState.RUNNING and (j.heartbeat_unix_s or j.updated_unix_s) < now - limit_s
+                else None
+            ),
+        )
+        if new is not None and new.state is JobState.QUEUED:
+            enqueue(job.job_id)
+            return new
+    elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit_s:
+        new = jobs.update(
+            job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
+        )
+        enqueue(job.job_id)
+        return new or job
+    return job

@@ -1,0 +1,248 @@
+"""Mission routes: request a drone mission (202), follow it (GET, or the WebSocket on the same path: snapshot,
+then every event in order), abort it, declare an emergency, ask for a re-plan, and export its operational
+intent (ASTM F3548 4D volumes).
+
+Thin: the Coordination Manager (:class:`app.coordinator.service.CoordinationManager`, started in this router's
+lifespan) checks, records and drives each mission; refusals are its typed errors, answered by the handlers
+registered once (422 naming the field, 409 for a vehicle offline or busy or a finished mission, 404).
+Mutating routes are audited.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from typing import Annotated, Any
+
+from fastapi import (
+    APIRouter,
+    Depends,
+    FastAPI,
+    Query,
+    Request,
+    Response,
+    WebSocket,
+    WebSocketException,
+    status,
+)
+from fastapi.concurrency import run_in_threadpool
+
+from app.api.audit import audited
+from app.api.auth import Principal, Role
+from app.api.deps import WS_NOT_FOUND, Commander, Reader, StoreDep, StreamReader, require
+from app.api.errors import error_responses
+from app.api.schemas import (
+    MissionCreate,
+    MissionEventPublic,
+    MissionPublic,
+    MissionSummaryPublic,
+    PriorityPublic,
+)
+from app.api.streaming import Deltas, StreamSource, serve_stream
+from app.coordinator.exceptions import MissionNotFound
+from app.coordinator.intent import intent_document, volumes_of
+from app.coordinator.machine import TERMINAL, MissionState
+from app.coordinator.service import CoordinationManager, timetable_of
+from app.store.missions import MissionRecord
+
+MISSION_ROLES = frozenset({Role.OPERATOR, Role.SERVICE})
+MissionRequester = Annotated[Principal, Depends(require(MISSION_ROLES, "request missions"))]
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Start the Coordination Manager with the API (it resumes the monitoring of open missions)."""
+    import redis
+
+    settings = app.state.settings
+    client = redis.Redis.from_url(settings.redis.url, socket_timeout=2.0, socket_connect_timeout=2.0)
+    manager = CoordinationManager(settings, app.state.store, app.state.fleet, app.state.celery, client)
+    app.state.missions = manager
+    manager.start()
+    try:
+        yield
+    finally:
+        manager.stop()
+        client.close()
+
+
+router = APIRouter(prefix="/api/v1", tags=["missions"], lifespan=_lifespan)
+
+
+def _manager(request: Request) -> CoordinationManager:
+    return request.app.state.missions  # type: ignore[no-any-return]
+
+
+Manager = Annotated[CoordinationManager, Depends(_manager)]
+
+
+def _links(mission_id: str) -> dict[str, str]:
+    base = f"/api/v1/missions/{mission_id}"
+    return {"self": base, "intent": f"{base}/intent", "report": f"{base}/report", "stream": base}
+
+
+def _summary(m: MissionRecord) -> dict[str, Any]:
+    return {"id": m.mission_id, "vehicle_id": m.vehicle_id, "state": m.state, "reason": m.reason,
+            "mission_type": m.mission_type, "priority": m.priority, "emergency": m.emergency,
+            "created_unix_s": m.created_unix_s, "updated_unix_s": m.updated_unix_s,
+            "links": _links(m.mission_id)}
+
+
+def mission_public(m: MissionRecord, track: list[tuple[float, float, float, float]]) -> dict[str, Any]:
+    """The mission resource (REST and the stream's snapshot)."""
+    d = m.data
+    tt = None
+    if d.get("timetable"):
+        t = timetable_of(d)
+        tt = {"departure_unix_s": t.departure_unix_s, "arrival_unix_s": t.arrival_unix_s,
+              "length_m": t.length_m, "cruise_speed_mps": d["timetable"]["cruise_speed_mps"],
+              "altitude_m": t.altitude_m}
+    return {
+        **_summary(m), "request": m.request, "operational_area": d.get("area"), "aircraft": d.get("aircraft"),
+        "planner": d.get("planner"), "riskmap_job": d.get("riskmap_job"), "map_version": d.get("map_version"),
+        "plan_id": d.get("plan_id"), "plan": d.get("plan"), "timetable": tt,
+        "items": len(d["items"]) if d.get("items") else None, "current_item": d.get("current_item"),
+        "deviation": d.get("deviation"), "off_schedule": d.get("off_schedule"),
+        "last_replan": d.get("last_replan"), "track": [list(s) for s in track],
+    }
+
+
+@router.post("/missions", status_code=status.HTTP_202_ACCEPTED, response_model=MissionPublic,
+             responses=error_responses(401, 403, 409, 422),
+             summary="Request a drone mission: operational area and priority assigned, risk map and plan "
+                     "computed, mission uploaded and flown (follow it on GET or the WebSocket)")
+def create_mission(body: MissionCreate, response: Response, store: StoreDep, manager: Manager,
+                   who: MissionRequester) -> Any:
+    m = audited(store, who, "mission.create", "uav", body.vehicle_id, body.model_dump(mode="json"),
+                lambda: manager.create(body, who.name), status_code=202)
+    response.headers["Location"] = f"/api/v1/missions/{m.mission_id}"
+    return mission_public(m, [])
+
+
+@router.get("/missions", response_model=list[MissionSummaryPublic], responses=error_responses(401, 422),
+            summary="Missions, newest first")
+def list_missions(manager: Manager, _: Reader, limit: int = Query(default=50, ge=1, le=500),
+                  active: bool = Query(default=False, description="only missions not yet ended")
+                  ) -> list[dict[str, Any]]:
+    return [_summary(m) for m in manager.list(limit, active_only=active)]
+
+
+@router.get("/missions/priorities", response_model=list[PriorityPublic], responses=error_responses(401),
+            summary="The priority of each mission type (configurable; higher wins)")
+def list_priorities(manager: Manager, _: Reader) -> list[dict[str, Any]]:
+    table = manager.cfg.priorities
+    return [{"mission_type": k, "priority": v} for k, v in sorted(table.items(), key=lambda kv: -kv[1])]
+
+
+@router.get("/missions/{mission_id}", response_model=MissionPublic, responses=error_responses(401, 404),
+            summary="One mission: state, reason, area, priority, plan, timetable, flown track, current item")
+def get_mission(mission_id: str, manager: Manager, _: Reader) -> dict[str, Any]:
+    m = manager.get(mission_id)
+    return mission_public(m, manager.missions.track(m.mission_id))
+
+
+@router.get("/missions/{mission_id}/events", response_model=list[MissionEventPublic],
+            responses=error_responses(401, 404, 422), summary="The mission's events in order")
+def mission_events(mission_id: str, manager: Manager, _: Reader,
+                   after: int = Query(default=0, ge=0, description="only events with seq > after")
+                   ) -> list[dict[str, Any]]:
+    m = manager.get(mission_id)
+    return [e.public(m.mission_id) for e in manager.missions.events(m.mission_id, after)]
+
+
+@router.get("/missions/{mission_id}/intent", response_model=dict[str, Any],
+            responses=error_responses(401, 404),
+            summary="The mission's operational intent: ASTM F3548-21 4D volumes of its plan in force")
+def mission_intent(mission_id: str, manager: Manager, _: Reader) -> dict[str, Any]:
+    m = manager.get(mission_id)
+    volumes = []
+    if m.data.get("timetable"):
+        volumes = volumes_of(timetable_of(m.data), separation_m=manager.cfg.separation_m,
+                             separation_s=manager.cfg.separation_s)
+    state = "deviating" if m.data.get("off_schedule") else ("emergency" if m.emergency else m.state)
+    return intent_document(m.mission_id, priority=m.priority, state=state, volumes=volumes,
+                           version=int(m.data.get("revision", 0)) + 1)
+
+
+def _action(name: str, fn: Callable[[CoordinationManager, str, str], MissionRecord]) -> Callable[..., Any]:
+    def route(mission_id: str, store: StoreDep, manager: Manager, who: Commander) -> Any:
+        m = audited(store, who, f"mission.{name}", "mission", mission_id, {},
+                    lambda: fn(manager, mission_id, who.name))
+        return mission_public(m, manager.missions.track(m.mission_id))
+
+    route.__name__ = f"mission_{name}"
+    return route
+
+
+router.post("/missions/{mission_id}/abort", response_model=MissionPublic,
+            responses=error_responses(401, 403, 404, 409),
+            summary="Abort: a flying vehicle returns to launch; the mission ends aborted")(
+    _action("abort", CoordinationManager.abort))
+router.post("/missions/{mission_id}/emergency", response_model=MissionPublic,
+            responses=error_responses(401, 403, 404, 409),
+            summary="Declare an emergency: highest priority; missions sharing the area give way")(
+    _action("emergency", CoordinationManager.emergency))
+router.post("/missions/{mission_id}/replan", response_model=MissionPublic,
+            responses=error_responses(401, 403, 404, 409),
+            summary="Re-plan (in flight: from the vehicle's position) and upload the updated mission")(
+    _action("replan", CoordinationManager.request_replan))
+
+
+class MissionStream(StreamSource):
+    """Snapshot of the mission, then one ``event`` message per mission event in ``seq`` order (none
+    skipped), each with the mission's state after it; closes (1000) after the event that ends the mission.
+    Woken by the Coordination Manager of this process; a 1 s poll covers a mission another replica
+    monitors."""
+
+    poll_s = 1.0
+
+    def __init__(self, manager: CoordinationManager, mission: MissionRecord) -> None:
+        self.manager, self.mission_id, self.seq = manager, mission.mission_id, 0
+        self._wake: Callable[[], None] | None = None
+        self._lock = threading.Lock()
+
+    def _on_event(self, mission_id: str, _event: dict[str, Any]) -> None:
+        if mission_id == self.mission_id and self._wake is not None:
+            self._wake()
+
+    def subscribe(self, wake: Callable[[], None]) -> None:
+        self._wake = wake
+        self.manager.add_listener(self._on_event)
+
+    def unsubscribe(self) -> None:
+        self.manager.remove_listener(self._on_event)
+
+    async def snapshot(self) -> dict[str, Any]:
+        m = await run_in_threadpool(self.manager.get, self.mission_id)
+        track = await run_in_threadpool(self.manager.missions.track, self.mission_id)
+        self.seq = m.seq
+        self.finished = MissionState(m.state) in TERMINAL
+        return {"type": "snapshot", "mission": mission_public(m, track)}
+
+    async def deltas(self) -> Deltas:
+        out = Deltas()
+        events = await run_in_threadpool(self.manager.missions.events, self.mission_id, self.seq)
+        if not events:
+            return out
+        m = await run_in_threadpool(self.manager.get, self.mission_id)
+        for e in events:
+            self.seq = e.seq
+            out.messages.append({"type": "event", "event": e.public(self.mission_id), "state": m.state})
+        self.finished = MissionState(m.state) in TERMINAL and self.seq >= m.seq
+        return out
+
+
+@router.websocket("/missions/{mission_id}")
+async def mission_stream(websocket: WebSocket, mission_id: str, _: StreamReader) -> None:
+    """Snapshot, then every event of the mission in order; closes when it ends. ``?token=`` authenticates
+    (4401 / 4403 when refused; 4404 for an unknown mission)."""
+    manager: CoordinationManager = websocket.app.state.missions
+    try:
+        m = await run_in_threadpool(manager.get, mission_id)
+    except MissionNotFound:
+        raise WebSocketException(WS_NOT_FOUND, f"no mission with id '{mission_id}'") from None
+    await serve_stream(websocket, MissionStream(manager, m))
+
+
+__all__ = ["mission_public", "router"]
