@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from sqlalchemy import JSON, Float, Index, Integer, String, select
+from sqlalchemy import JSON, Float, Index, Integer, String, delete, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Mapped, Session, mapped_column, sessionmaker
 
@@ -170,6 +170,13 @@ class JobStore:
                 s.add(_event(job))
                 return job, True
             return job, False
+
+    def discard(self, kind: JobKind, job_id: str) -> None:
+        """Delete a job and its events: for a job recorded but never enqueued (the broker was down), which
+        must not stay ``queued`` for ever. Nothing happens if there is no such job."""
+        with self._sessions.begin() as s:
+            s.execute(delete(JobEventRow).where(JobEventRow.kind == kind.value, JobEventRow.job_id == job_id))
+            s.execute(delete(JobRow).where(JobRow.kind == kind.value, JobRow.job_id == job_id))
 
     def get(self, kind: JobKind, job_id: str) -> JobRecord | None:
         with self._sessions.begin() as s:

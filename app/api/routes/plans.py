@@ -5,6 +5,11 @@ planner registry), record the job, hand it to a worker, return 202 with the job 
 runs in the API process (OMPL holds the GIL). A refused request raises the plan service's typed errors; the
 handlers answer 422 with ``error.field`` naming the field and ``error.code`` the cause (``start_outside_map``,
 ``goal_forbidden``, ``unknown_planner`` ...).
+
+A job is recorded only if the broker takes it: the broker is pinged before the record is written, and a
+record whose publish failed anyway is deleted again (:meth:`~app.store.jobs.JobStore.discard`); either way
+the answer is 503 ``broker_unavailable`` with ``Retry-After``, and the same request repeated later creates
+the job.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response, status
 
 import app.store.plans as _plan_tables  # noqa: F401  (registers the plan tables before create_schema)
 from app.api.auth import Principal, Role
-from app.api.deps import CeleryDep, Reader, SettingsDep, StoreDep, require
+from app.api.deps import Broker, BrokerDep, BrokerUnavailable, Reader, SettingsDep, StoreDep, require
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import (
     PlanCreate,
@@ -28,6 +33,7 @@ from app.api.schemas import (
     RepairPublic,
 )
 from app.navigation import default_registry
+from app.navigator.jobs import JobKind
 from app.navigator.uav.exceptions import PlanRequestInvalid
 from app.navigator.uav.files import PlanFiles
 from app.navigator.uav.jobs import OFFLINE_REVISION
@@ -102,6 +108,16 @@ def _repair_resource(row: RepairRecord, settings: Settings, *, with_result: bool
     return out
 
 
+def _send_or_discard(broker: Broker, plans: PlanStore, task: str, kind: JobKind, job_id: str) -> None:
+    """Enqueue the job just recorded; if the broker refuses it, delete the record (never a job that was not
+    enqueued) and answer 503."""
+    try:
+        broker.send_task(task, [job_id])
+    except BrokerUnavailable:
+        plans.jobs.discard(kind, job_id)
+        raise
+
+
 def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRecord:
     row = plans.get_plan(plan_id) if len(plan_id) <= 32 else None
     if row is None:
@@ -135,15 +151,16 @@ def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
 
 
 @router.post("/plans", status_code=status.HTTP_202_ACCEPTED, response_model=PlanPublic,
-             responses=error_responses(401, 403, 422),
+             responses=error_responses(401, 403, 422, 503),
              summary="Plan a flight on a stored risk map (runs on a worker; poll the returned job)")
 def create_plan(body: PlanCreate, request: Request, response: Response, store: StoreDep,
-                settings: SettingsDep, celery: CeleryDep, who: PlanRequester) -> Any:
+                settings: SettingsDep, broker: BrokerDep, who: PlanRequester) -> Any:
     resolve_plan(body, open_map_repository(settings.data_dir), _registry(request), seed=0)
+    broker.check()
     plans = PlanStore(store)
     plan_id = uuid.uuid4().hex
     row = plans.create_plan(plan_id, body.model_dump(mode="json"), name=body.name, owner=who.name)
-    celery.send_task(PLAN_TASK, args=[plan_id])
+    _send_or_discard(broker, plans, PLAN_TASK, JobKind.PLAN, plan_id)
     response.headers["Location"] = f"/api/v1/plans/{plan_id}"
     return _plan_resource(row, settings, plans)
 
@@ -198,11 +215,11 @@ def get_riskmap_png(plan_id: str, store: StoreDep, settings: SettingsDep, _: Rea
 
 
 @router.post("/plans/{plan_id}/repair", status_code=status.HTTP_202_ACCEPTED, response_model=RepairPublic,
-             responses=error_responses(401, 403, 404, 409, 422),
+             responses=error_responses(401, 403, 404, 409, 422, 503),
              summary="Repair the plan on a new map version from the current position (Borderland or "
                      "riskRRT^X online, on the kept state); optionally also plan from scratch")
 def create_repair(plan_id: str, body: RepairCreate, response: Response, store: StoreDep,
-                  settings: SettingsDep, celery: CeleryDep, _: PlanRequester) -> Any:
+                  settings: SettingsDep, broker: BrokerDep, _: PlanRequester) -> Any:
     plans = PlanStore(store)
     row = _plan_or_404(plans, plan_id)
     if row.state_revision is None:
@@ -213,9 +230,10 @@ def create_repair(plan_id: str, body: RepairCreate, response: Response, store: S
     files = PlanFiles(settings.data_dir, plan_id)
     state = files.load_state(row.state_revision, with_tree=False)  # StateMissing: 409 by the handlers
     prepare_repair(state, body, open_map_repository(settings.data_dir))
+    broker.check()
     repair_id = uuid.uuid4().hex
     rrow = plans.create_repair(repair_id, plan_id, body.model_dump(mode="json"), row.state_revision)
-    celery.send_task(REPAIR_TASK, args=[repair_id])
+    _send_or_discard(broker, plans, REPAIR_TASK, JobKind.REPAIR, repair_id)
     response.headers["Location"] = f"/api/v1/plans/{plan_id}/repairs/{repair_id}"
     return _repair_resource(rrow, settings)
 

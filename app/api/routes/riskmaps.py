@@ -5,11 +5,18 @@ Roles: viewers read, operators submit. A request's id is the content hash of its
 inputs twice return the same job (and its stored result). Bad input: 422 naming the failing ``field``
 (pydantic's checks of :class:`~app.api.schemas.riskmaps.RiskMapCreate`, then the Map Manager's
 :func:`~app.navigator.maps.schema.validate_request`, whose :class:`InvalidJobRequest` the handlers answer).
+
+A job is recorded only if the broker takes it (:class:`~app.api.deps.Broker`): a submission that needs a
+worker pings the broker before it writes, and a record whose publish failed anyway is undone — a new job is
+deleted, a failed job that was being queued again stays failed (with the reason). The answer is then 503
+``broker_unavailable`` with ``Retry-After``; the same request repeated later creates the job. A stale job
+that cannot be re-sent during an outage is left as it is and tried again later (a read never fails on it).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -22,7 +29,17 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
 import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before create_schema)
-from app.api.deps import WS_NOT_FOUND, CeleryDep, Commander, Reader, SettingsDep, StoreDep, StreamReader
+from app.api.deps import (
+    WS_NOT_FOUND,
+    BrokerDep,
+    BrokerUnavailable,
+    Commander,
+    Reader,
+    SettingsDep,
+    StoreDep,
+    StreamReader,
+    get_broker,
+)
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
 from app.api.streaming import ChannelWake, Deltas, StreamSource, serve_stream
@@ -37,6 +54,7 @@ from app.store.riskmaps import RiskJobStore
 from workers.riskmap_tasks import TASK_NAME
 
 router = APIRouter(prefix="/api/v1", tags=["riskmaps"])
+log = logging.getLogger(__name__)
 
 _FILES = {
     "raster.tif": ("raster.tif", "image/tiff"),
@@ -47,7 +65,7 @@ _FILES = {
 
 _SUBMITTED = {
     200: {"model": RiskMapJobPublic, "description": "The same inputs were already mapped: the stored result"},
-    **error_responses(401, 403, 422),
+    **error_responses(401, 403, 422, 503),
 }
 
 
@@ -55,8 +73,32 @@ def _repo(settings: Settings) -> RiskMapRepository:
     return RiskMapRepository(settings.data_dir / "riskmaps")
 
 
-def _enqueue(celery: Any, job_id: str) -> None:
-    celery.send_task(TASK_NAME, args=[job_id])  # to the app's default queue (settings.celery_queue)
+def _enqueue(broker: Any, job_id: str) -> None:
+    """Send the job to the app's default queue (``settings.celery.queue``); :class:`BrokerUnavailable` if the
+    broker does not take it (``broker``: a :class:`~app.api.deps.Broker`)."""
+    broker.send_task(TASK_NAME, [job_id])
+
+
+def _resend(broker: Any, job_id: str) -> None:
+    """:func:`_enqueue` of a job the broker had taken before: during an outage it stays as it is (the next
+    look at it after ``stale_after_s`` tries again, as does the broker's own redelivery)."""
+    try:
+        _enqueue(broker, job_id)
+    except BrokerUnavailable:
+        log.warning("risk-map job %s: not re-sent (job queue unreachable); tried again later", job_id)
+
+
+def _unrecord(jobs: RiskJobStore, job: JobRecord) -> None:
+    """Undo :meth:`RiskJobStore.submit` of a job the broker did not take: a new job (``seq`` 1) is deleted;
+    a failed job that was being queued again goes back to failed, saying why."""
+    if job.seq == 1:
+        jobs.jobs.discard(job.kind, job.job_id)
+        return
+    why = {"field": None, "reason": "the job queue (Redis) was unreachable when it was submitted again"}
+    jobs.update(job.job_id, lambda j: (
+        advance(j, JobState.FAILED, time.time(), phase="not queued: job queue unreachable", error=why)
+        if j.state is JobState.QUEUED and j.seq == job.seq else None
+    ))
 
 
 def _job_or_404(jobs: RiskJobStore, job_id: str) -> JobRecord:
@@ -66,7 +108,7 @@ def _job_or_404(jobs: RiskJobStore, job_id: str) -> JobRecord:
     return job
 
 
-def _revive_if_stale(jobs: RiskJobStore, celery: Any, job: JobRecord, limit: float) -> JobRecord:
+def _revive_if_stale(jobs: RiskJobStore, broker: Any, job: JobRecord, limit: float) -> JobRecord:
     """Re-enqueue a running job whose worker stopped beating for ``limit`` seconds
     (``riskmap.stale_after_s``), or a queued one nobody took for that long."""
     now = time.time()
@@ -80,13 +122,13 @@ def _revive_if_stale(jobs: RiskJobStore, celery: Any, job: JobRecord, limit: flo
             ),
         )
         if new is not None and new.state is JobState.QUEUED:
-            _enqueue(celery, job.job_id)
+            _resend(broker, job.job_id)
             return new
     elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit:
         new = jobs.update(
             job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
         )
-        _enqueue(celery, job.job_id)
+        _resend(broker, job.job_id)
         return new or job
     return job
 
@@ -105,16 +147,23 @@ def _resource(job: JobRecord, repo: RiskMapRepository) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------- submit
-def _submit(store: Store, settings: Settings, celery: Any, body: dict[str, Any], response: Response) -> Any:
+def _submit(store: Store, settings: Settings, broker: Any, body: dict[str, Any], response: Response) -> Any:
     spec = validate_request(body, settings.riskmap.limits(), data_dir=settings.resolved_datasets_dir())
     jobs = RiskJobStore(store)
     if spec.base_version is not None and not _repo(settings).exists(spec.base_version):
         raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")
+    known = jobs.get(spec.key)
+    if known is None or known.state is JobState.FAILED:  # it will need a worker: is the queue there?
+        broker.check()
     job, enqueue = jobs.submit(spec.key, spec.request, spec.label, spec.base_version)
     if enqueue:
-        _enqueue(celery, job.job_id)
+        try:
+            _enqueue(broker, job.job_id)
+        except BrokerUnavailable:
+            _unrecord(jobs, job)
+            raise
     else:
-        job = _revive_if_stale(jobs, celery, job, settings.riskmap.stale_after_s)
+        job = _revive_if_stale(jobs, broker, job, settings.riskmap.stale_after_s)
     response.status_code = status.HTTP_200_OK if job.state is JobState.SUCCEEDED else status.HTTP_202_ACCEPTED
     response.headers["Location"] = f"/api/v1/riskmaps/{job.job_id}"
     return _resource(job, _repo(settings))
@@ -128,10 +177,10 @@ def _submit(store: Store, settings: Settings, celery: Any, body: dict[str, Any],
     summary="Submit a risk-map job (202 + job; the same inputs again return the same job / stored result)",
 )
 def submit_riskmap(
-    body: RiskMapCreate, response: Response, store: StoreDep, settings: SettingsDep, celery: CeleryDep,
+    body: RiskMapCreate, response: Response, store: StoreDep, settings: SettingsDep, broker: BrokerDep,
     _: Commander,
 ) -> Any:
-    return _submit(store, settings, celery, body.model_dump(mode="json", exclude_unset=True), response)
+    return _submit(store, settings, broker, body.model_dump(mode="json", exclude_unset=True), response)
 
 
 @router.get("/riskmaps", response_model=RiskMapsPublic, responses=error_responses(401, 422),
@@ -146,10 +195,10 @@ def list_riskmaps(
 @router.get("/riskmaps/{job_id}", response_model=RiskMapJobPublic, responses=error_responses(401, 404, 422),
             summary="One job: state, percent, phase, version id, statistics")
 def get_riskmap(
-    job_id: str, store: StoreDep, settings: SettingsDep, celery: CeleryDep, _: Reader
+    job_id: str, store: StoreDep, settings: SettingsDep, broker: BrokerDep, _: Reader
 ) -> dict[str, Any]:
     jobs = RiskJobStore(store)
-    job = _revive_if_stale(jobs, celery, _job_or_404(jobs, job_id), settings.riskmap.stale_after_s)
+    job = _revive_if_stale(jobs, broker, _job_or_404(jobs, job_id), settings.riskmap.stale_after_s)
     return _resource(job, _repo(settings))
 
 
@@ -166,7 +215,7 @@ def put_population(
     response: Response,
     store: StoreDep,
     settings: SettingsDep,
-    celery: CeleryDep,
+    broker: BrokerDep,
     _: Commander,
 ) -> Any:
     jobs = RiskJobStore(store)
@@ -176,7 +225,7 @@ def put_population(
                        "succeeded")
     request = with_population(base.request, body.model_dump(mode="json", exclude_unset=True),
                               base_version=job_id)
-    return _submit(store, settings, celery, request, response)
+    return _submit(store, settings, broker, request, response)
 
 
 # --------------------------------------------------------------------------------------- results
@@ -275,8 +324,8 @@ class JobStream(StreamSource):
 
     poll_s = 2.0
 
-    def __init__(self, jobs: RiskJobStore, settings: Settings, celery: Any, job: JobRecord) -> None:
-        self.jobs, self.repo, self.celery, self.job = jobs, _repo(settings), celery, job
+    def __init__(self, jobs: RiskJobStore, settings: Settings, broker: Any, job: JobRecord) -> None:
+        self.jobs, self.repo, self.broker, self.job = jobs, _repo(settings), broker, job
         self.stale_after_s = settings.riskmap.stale_after_s
         self.seq = job.seq
         self.wakeups = ChannelWake(settings.redis.url, job_channel(JobKind.RISKMAP, job.job_id))
@@ -309,7 +358,7 @@ class JobStream(StreamSource):
     async def on_keepalive(self) -> None:
         j = await run_in_threadpool(self.jobs.get, self.job.job_id)
         if j is not None:
-            await run_in_threadpool(_revive_if_stale, self.jobs, self.celery, j, self.stale_after_s)
+            await run_in_threadpool(_revive_if_stale, self.jobs, self.broker, j, self.stale_after_s)
 
 
 @router.websocket("/riskmaps/{job_id}")
@@ -322,4 +371,4 @@ async def riskmap_stream(websocket: WebSocket, job_id: str, _: StreamReader) -> 
     job = await run_in_threadpool(jobs.get, job_id)
     if job is None:
         raise WebSocketException(WS_NOT_FOUND, f"no risk-map job with id '{job_id}'")
-    await serve_stream(websocket, JobStream(jobs, app.state.settings, app.state.celery, job))
+    await serve_stream(websocket, JobStream(jobs, app.state.settings, get_broker(websocket), job))
