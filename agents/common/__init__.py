@@ -1,6 +1,14 @@
 """What every on-board agent shares: the Zenoh session lifecycle, presence, and the connection diagnostic."""
 
-from agents.common.link import AgentIdentity, AgentLink, AgentLinkConfig, IdentityError, zenoh_client_config
+from agents.common.link import (
+    AgentIdentity,
+    AgentLink,
+    AgentLinkConfig,
+    IdentityError,
+    LongCommand,
+    is_mission_command,
+    zenoh_client_config,
+)
 from agents.common.settings import AgentSettings
 
 __all__ = [
@@ -9,5 +17,7 @@ __all__ = [
     "AgentLinkConfig",
     "AgentSettings",
     "IdentityError",
+    "LongCommand",
+    "is_mission_command",
     "zenoh_client_config",
 ]

@@ -5,8 +5,18 @@ and command queryable, pings the cloud and answers the cloud's pings (connection
 §2.2.2), and publishes telemetry and events. When no pong has come back for ``reconnect_after_s`` it
 closes the session and keeps reopening it until the cloud answers again, re-declaring everything.
 
-Commands arrive as Zenoh queries; they are handed to a worker thread so that a slow command (a MAVLink
-command waiting for its acknowledgement) never stalls the pings.
+Commands arrive as Zenoh queries and are answered on the query (one :class:`CommandAck` each). They run
+on two worker threads, never on Zenoh's callback thread, so that a slow command never stalls the pings:
+
+* **immediate commands** (flight-safety and everything short: ``land``, ``hold``, ``return``, ``disarm``,
+  the robot's ``stop``...) run one at a time, in the order they arrived (FIFO), on the command worker;
+* **long commands** (``long_command(name)`` true; by default :func:`is_mission_command`, the
+  ``mission_*`` transfers that take tens of seconds on a radio link) run on a worker of their own, so an
+  immediate command is never delayed by a transfer. One long command runs at a time: a second one that
+  arrives while one runs is refused at once with ``REJECTED`` and a ``busy`` message (``data``:
+  ``busy_with``, ``busy_command_id``) rather than queued, because a queued transfer could start after
+  the cloud's query for it has already timed out (the cloud would report it lost while the agent went
+  on to overwrite or start a mission), and the MAVLink mission protocol serialises transactions anyway.
 
 On a ``tls/`` endpoint the agent proves who it is with the certificate the cloud issued it at enrolment
 (:class:`AgentIdentity`, an identity folder of ``ca.pem``, ``cert.pem``, ``key.pem``): the router admits
@@ -53,6 +63,16 @@ log = logging.getLogger(__name__)
 
 CommandHandler = Callable[[CommandRequest], CommandAck]
 LinkListener = Callable[[LinkState, LinkState], None]
+LongCommand = Callable[[str], bool]
+
+
+def is_mission_command(name: str) -> bool:
+    """The default :class:`AgentLink` ``long_command``: the ``mission_*`` commands (mission transfers).
+
+    >>> is_mission_command("mission_upload"), is_mission_command("land"), is_mission_command("")
+    (True, False, False)
+    """
+    return name.startswith("mission_")
 
 
 class IdentityError(ValueError):
@@ -121,7 +141,12 @@ class AgentLinkConfig:
 
 
 class AgentLink:
-    """Zenoh client session, presence, commands and the on-board connection diagnostic."""
+    """Zenoh client session, presence, commands and the on-board connection diagnostic.
+
+    ``on_command`` is called from two threads (see the module docstring): one for the immediate commands,
+    one for the long commands, the ones ``long_command(name)`` says are (default
+    :func:`is_mission_command`); it must be safe to call while a long command is running.
+    """
 
     def __init__(
         self,
@@ -129,9 +154,11 @@ class AgentLink:
         on_command: CommandHandler,
         on_link_change: LinkListener | None = None,
         clock: Callable[[], float] = time.monotonic,
+        long_command: LongCommand = is_mission_command,
     ) -> None:
         self.config = config
         self._on_command = on_command
+        self._long_command = long_command
         self._on_link_change = on_link_change
         self._clock = clock
         self._lock = threading.RLock()
@@ -142,17 +169,23 @@ class AgentLink:
         self._state_since_unix_s = time.time()
         self._seq = 0
         self._stop = threading.Event()
-        self._commands: queue.Queue[Any] = queue.Queue()
+        self._commands: queue.Queue[_Job | None] = queue.Queue()  # immediate commands, FIFO
+        self._long_commands: queue.Queue[_Job | None] = queue.Queue()
+        self._long_running: CommandRequest | None = None  # the long command accepted and not yet answered
         self._threads: list[threading.Thread] = []
         self._opened_mono_s = 0.0
         self._outbox: list[tuple[str, Payload]] = []
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> None:
-        """Start the link threads (session keeper + pinger, command worker). Returns at once."""
+        """Start the link threads (session keeper + pinger, command workers). Returns at once."""
+        aid = self.config.agent_id
         self._threads = [
-            threading.Thread(target=self._run, name=f"link-{self.config.agent_id}", daemon=True),
-            threading.Thread(target=self._command_worker, name=f"cmd-{self.config.agent_id}", daemon=True),
+            threading.Thread(target=self._run, name=f"link-{aid}", daemon=True),
+            threading.Thread(target=self._command_worker, args=(self._commands, False), name=f"cmd-{aid}",
+                             daemon=True),
+            threading.Thread(target=self._command_worker, args=(self._long_commands, True),
+                             name=f"cmd-long-{aid}", daemon=True),
         ]
         for t in self._threads:
             t.start()
@@ -161,6 +194,7 @@ class AgentLink:
         """Stop the threads and close the session."""
         self._stop.set()
         self._commands.put(None)
+        self._long_commands.put(None)
         for t in self._threads:
             t.join(timeout=timeout_s)
         self._close_session()
@@ -237,7 +271,7 @@ class AgentLink:
         kind, aid = cfg.kind, cfg.agent_id
         declared: list[Any] = [
             session.liveliness().declare_token(alive_key(kind, aid)),
-            session.declare_queryable(command_key(kind, aid), self._commands.put),
+            session.declare_queryable(command_key(kind, aid), self._on_query),
             session.declare_subscriber(link_key(kind, aid, "down", "ping"), self._on_cloud_ping),
             session.declare_subscriber(link_key(kind, aid, "down", "pong"), self._on_cloud_pong),
         ]
@@ -338,41 +372,101 @@ class AgentLink:
                 continue
             self._stop.wait(min(0.05, period))
 
-    def _command_worker(self) -> None:
+    def _on_query(self, query: zenoh.Query) -> None:
+        """Zenoh's callback for a command: decode it and hand it to its worker (never runs the command)."""
+        payload = query.payload
+        try:
+            request: CommandRequest | Exception = decode(
+                payload.to_bytes() if payload is not None else b"", CommandRequest)
+        except Exception as exc:  # answered INVALID by the command worker
+            request = exc
+        if isinstance(request, Exception) or not self._is_long(request.name):
+            self._commands.put(_Job(query, request))
+            return
+        with self._lock:
+            running = self._long_running
+            if running is None:
+                self._long_running = request
+        if running is None:
+            self._long_commands.put(_Job(query, request))
+            return
+        log.warning("command %s refused: %s is still running", request.name, running.name)
+        busy = CommandAck(
+            command_id=request.command_id,
+            result=CommandResult.REJECTED,
+            message=f"busy: {running.name} ({running.command_id}) is still running; one long command "
+                    f"runs at a time, send {request.name} again when it has been acknowledged",
+            t_unix_s=time.time(),
+            data={"busy_with": running.name, "busy_command_id": running.command_id},
+        )
+        self._reply(query, busy)
+
+    def _is_long(self, name: str) -> bool:
+        try:
+            return bool(self._long_command(name))
+        except Exception:  # a broken predicate must not delay a command: run it as an immediate one
+            log.exception("long_command(%r) failed: handled as an immediate command", name)
+            return False
+
+    def _command_worker(self, jobs: queue.Queue[_Job | None], long: bool) -> None:
         while True:
-            query = self._commands.get()
-            if query is None:
+            job = jobs.get()
+            if job is None:
                 return
+            ack: CommandAck | None = None
             try:
-                self._answer(query)
+                ack = self._ack_for(job.request)
             except Exception:
                 log.exception("command handling failed")
             finally:
-                try:
-                    query.drop()
-                except Exception:
-                    pass
+                if long:  # freed before the reply: the cloud may send the next one as soon as it hears
+                    with self._lock:
+                        self._long_running = None
+            if ack is not None:
+                self._reply(job.query, ack)
+            else:
+                _drop(job.query)
 
-    def _answer(self, query: zenoh.Query) -> None:
-        payload = query.payload
-        try:
-            request = decode(payload.to_bytes() if payload is not None else b"", CommandRequest)
-        except Exception as exc:
-            ack = CommandAck(
+    def _ack_for(self, request: CommandRequest | Exception) -> CommandAck:
+        if isinstance(request, Exception):
+            return CommandAck(
                 command_id="",
                 result=CommandResult.INVALID,
-                message=f"malformed command: {exc}",
+                message=f"malformed command: {request}",
                 t_unix_s=time.time(),
             )
-        else:
-            try:
-                ack = self._on_command(request)
-            except Exception as exc:
-                log.exception("command %s failed", request.name)
-                ack = CommandAck(
-                    command_id=request.command_id,
-                    result=CommandResult.FAILED,
-                    message=str(exc),
-                    t_unix_s=time.time(),
-                )
-        query.reply(query.key_expr, encode(ack))
+        try:
+            return self._on_command(request)
+        except Exception as exc:
+            log.exception("command %s failed", request.name)
+            return CommandAck(
+                command_id=request.command_id,
+                result=CommandResult.FAILED,
+                message=str(exc),
+                t_unix_s=time.time(),
+            )
+
+    @staticmethod
+    def _reply(query: zenoh.Query, ack: CommandAck) -> None:
+        try:
+            query.reply(query.key_expr, encode(ack))
+        except Exception as exc:  # the session closed under the query: the cloud's get times out
+            log.warning("reply to command %s failed: %s", ack.command_id or "(malformed)", exc)
+        finally:
+            _drop(query)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A command query and its decoded request (or why it could not be decoded)."""
+
+    query: zenoh.Query
+    request: CommandRequest | Exception
+
+
+def _drop(query: zenoh.Query) -> None:
+    """End a query (its final reply goes out): the cloud's ``get`` then returns at once."""
+    try:
+        query.drop()
+    except Exception:
+        pass
