@@ -27,13 +27,14 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.coordinator.areas import OperationalArea, operational_area
+from app.coordinator.areas import OperationalArea, local_frame, operational_area, wgs84_to_xy
 from app.coordinator.exceptions import (
     MissionNotFound,
     MissionRefused,
     MissionRequestInvalid,
     VehicleUnavailable,
 )
+from app.coordinator.intent import timetables_conflict
 from app.coordinator.machine import TERMINAL, MissionState, check_transition
 from app.coordinator.priorities import EMERGENCY_DECLARED_PRIORITY, UnknownMissionType, priority_of
 from app.coordinator.requests import MissionCreate
@@ -57,6 +58,8 @@ S = MissionState
 LOST_FAIL_S = 120.0
 #: a landing this close to the goal completes the mission (farther: failed, landed elsewhere)
 GOAL_TOLERANCE_M = 30.0
+#: a lower-priority departure is pushed back in steps of this while it would conflict (s)
+YIELD_STEP_S = 10.0
 #: non-terminal states in which the vehicle may be airborne under the mission
 _FLYING = (S.UPLOADING, S.ACTIVE)
 
@@ -254,6 +257,7 @@ class CoordinationManager:
         rec2 = self.missions.create(rec2, [requested, planning])
         for e in self.missions.events(mission_id):
             self._announce(rec2, e)
+        self._notify_sharing(rec2, f"a {req.mission_type} mission (priority {priority}) was requested")
         return rec2
 
     def abort(self, mission_id: str, actor: str) -> MissionRecord:
@@ -521,6 +525,13 @@ class CoordinationManager:
         res = job.result or {}
         if job.state == "failed" or not res.get("ok"):
             err = job.error or {}
+            if d.get("avoided") and res.get("status") in ("no_path", "goal_blocked", "start_blocked"):
+                # the higher-priority traffic closes the way now: give way, plan again later
+                later = float(d.get("departure_unix_s") or time.time()) + 3 * YIELD_STEP_S
+                self._change(m.mission_id, lambda r: (r.with_data(plan_id=None, not_before_unix_s=later), [
+                    _ev("mission.yielding", f"higher-priority traffic closes the way: planning again for a "
+                        f"departure at {_hms(later)}", departure_unix_s=later)]))
+                return None
             return self._fail(m, _plan_failure_text(res, err))
         path, kind = nav.flight_path(res)
         if len(path) < 2:
@@ -528,18 +539,69 @@ class CoordinationManager:
         self._set_plan(m, path, kind, res, revision=int(d.get("revision", 0)))
         return None
 
+    # ------------------------------------------------------------------ deconfliction (§2.2)
+    def _higher(self, m: MissionRecord) -> list[MissionRecord]:
+        """Open missions that outrank ``m`` (priority, then the earlier request) in an area overlapping
+        its own, with a timetable."""
+        area = _area_of(m)
+        out = []
+        for o in self.list(1000, active_only=True):
+            if o.mission_id == m.mission_id or not o.data.get("timetable") or area is None:
+                continue
+            if (o.priority, -o.created_unix_s) <= (m.priority, -m.created_unix_s):
+                continue
+            oa = _area_of(o)
+            if oa is not None and area.overlaps(oa):
+                out.append(o)
+        return out
+
+    def _avoid(self, higher: list[MissionRecord], window: tuple[float, float]) -> list[dict[str, Any]]:
+        """The parts of the higher-priority trajectories flown during ``window`` (± the time separation),
+        each to be kept ``missions.separation_m`` away from (the plan's ``avoid``)."""
+        sep_s, out = self.cfg.separation_s, []
+        for o in higher:
+            tt = timetable_of(o.data)
+            t0, t1 = window[0] - sep_s, window[1] + sep_s
+            if t1 < tt.departure_unix_s or t0 > tt.arrival_unix_s:
+                continue
+            part = tt.between(tt.progress_at(t0), tt.progress_at(t1))
+            out.append({"path": [[float(a), float(b)] for a, b in part], "radius_m": self.cfg.separation_m,
+                        "label": f"mission {o.mission_id[:8]} of {o.vehicle_id} (priority {o.priority})"})
+        return out
+
+    def _estimate_s(self, m: MissionRecord) -> float:
+        """A generous flight time before the plan exists: climb, 1.5 x the straight line, descent."""
+        alt = float(m.request.get("altitude_m", 50.0))
+        dist = _distance_m(_latlon(m.data["start"]), _latlon(m.data["goal"]))
+        return alt / 3.0 + 1.5 * dist / float(m.data["cruise_speed_mps"]) + alt / 1.5 + 30.0
+
+    def _departure(self, m: MissionRecord, higher: list[MissionRecord]) -> tuple[float, list[dict[str, Any]]]:
+        """The earliest departure (not before the requested one) at which the start and the goal are clear
+        of the higher-priority trajectories, and what the plan must avoid then."""
+        dep = max(float(m.request.get("departure_unix_s") or 0.0), time.time(),
+                  float(m.data.get("not_before_unix_s") or 0.0))
+        last = max([timetable_of(o.data).arrival_unix_s for o in higher], default=dep) + self.cfg.separation_s
+        ends = [_latlon(m.data["start"]), _latlon(m.data["goal"])]
+        while True:
+            avoid = self._avoid(higher, (dep, dep + self._estimate_s(m)))
+            if dep > last or not any(_near(p, a["path"], a["radius_m"]) for a in avoid for p in ends):
+                return dep, avoid
+            dep += YIELD_STEP_S
+
     def _submit_plan(self, m: MissionRecord) -> None:
         from app.navigator.uav.maps import open_map_repository
         from app.navigator.uav.service import load_map, resolve_plan
 
         d = m.data
+        higher = self._higher(m)
+        dep, avoid = self._departure(m, higher)
         req = PlanCreate(
             map_version=d["map_version"], start=LatLon(lat_deg=d["start"][0], lon_deg=d["start"][1]),
             goal=LatLon(lat_deg=d["goal"][0], lon_deg=d["goal"][1]), planner=d["planner"],
             altitude_m=float(m.request.get("altitude_m", 50.0)),
             cruise_speed_mps=float(d["cruise_speed_mps"]),
             turn_radius_m=self.cfg.turn_radius_m, deadline_s=self.cfg.plan_deadline_s,
-            name=f"mission {m.mission_id[:8]}",
+            name=f"mission {m.mission_id[:8]}", avoid=avoid,
         )
         try:
             resolve_plan(req, open_map_repository(self.settings.data_dir), self.registry, seed=0)
@@ -547,8 +609,16 @@ class CoordinationManager:
             stored = self._load_map(d["map_version"], open_map_repository, load_map)
             return self._fail(m, _endpoint_text(exc, stored, req.altitude_m))
         plan_id = nav.submit_plan(self.store, self.queue, req, owner=m.owner)
-        self._change(m.mission_id, lambda r: (r.with_data(plan_id=plan_id), [
-            _ev("mission.plan_submitted", f"offline plan with {req.planner} submitted", plan_id=plan_id)]))
+        events = [_ev("mission.plan_submitted", f"offline plan with {req.planner} submitted"
+                      + (f", avoiding {len(avoid)} higher-priority trajectories" if avoid else ""),
+                      plan_id=plan_id, avoid=[a["label"] for a in avoid])]
+        if dep > time.time() + 1.0 and higher:
+            who = ", ".join(f"mission {o.mission_id[:8]} ({o.vehicle_id}, priority {o.priority})"
+                            for o in higher)
+            events.append(_ev("mission.yielding", f"departure at {_hms(dep)} to give way to {who}",
+                              departure_unix_s=dep))
+        self._change(m.mission_id, lambda r: (r.with_data(plan_id=plan_id, departure_unix_s=dep,
+                                                          avoided=len(avoid)), events))
         return None
 
     def _set_plan(self, m: MissionRecord, path: list[tuple[float, float]], kind: str, res: dict[str, Any],
@@ -560,9 +630,10 @@ class CoordinationManager:
         plan = {"revision": revision, "path": [list(p) for p in path], "path_kind": kind,
                 "map_version": res.get("map_version"), "planner": res.get("planner"), "metrics": metrics,
                 "risk_profile": res.get("risk_profile")}
-        dep = m.request.get("departure_unix_s") or time.time()
+        dep = float(m.data.get("departure_unix_s") or m.request.get("departure_unix_s") or time.time())
         tt = {"path": [list(p) for p in path], "altitude_m": alt, "cruise_speed_mps": speed,
-              "departure_unix_s": float(dep)}
+              "departure_unix_s": dep}
+        tt["departure_unix_s"] = self._conflict_free_departure(m, tt)
 
         def planned(r: MissionRecord) -> tuple[MissionRecord, list[MissionEvent]] | None:
             if MissionState(r.state) is not S.PLANNING:
@@ -574,8 +645,29 @@ class CoordinationManager:
 
         self._change(m.mission_id, planned)
 
+    def _conflict_free_departure(self, m: MissionRecord, tt: dict[str, Any]) -> float:
+        """The planned path's departure, pushed back until its timetable keeps the separation from every
+        higher-priority one (space and time); the path avoided what those fly during its estimated window,
+        so waiting only settles what the estimate missed."""
+        higher = [timetable_of(o.data) for o in self._higher(m)]
+        dep = float(tt["departure_unix_s"])
+        last = max([h.arrival_unix_s for h in higher], default=dep) + self.cfg.separation_s
+        while dep <= last:
+            mine = timetable_of({"timetable": {**tt, "departure_unix_s": dep}})
+            if not any(timetables_conflict(mine, h, separation_m=max(self.cfg.separation_m, 1e-3),
+                                           separation_s=self.cfg.separation_s) for h in higher):
+                break
+            dep += YIELD_STEP_S
+        return dep
+
     # ------------------------------------------------------------------ upload and start
     def _tick_planned(self, m: MissionRecord) -> None:
+        if m.data.get("replan_requested"):
+            why = str(m.data["replan_requested"])
+            self._change(m.mission_id, lambda r: _to(r.with_data(plan_id=None, replan_requested=None,
+                                                                 departure_unix_s=None),
+                                                     S.PLANNING, why) if r.state == S.PLANNED.value else None)
+            return None
         dep = m.data.get("timetable", {}).get("departure_unix_s", 0.0)
         if dep > time.time() + 1.0:
             return None  # waits for its departure time
@@ -683,9 +775,13 @@ class CoordinationManager:
             target = newer[0] if newer else (current if d.get("replan_requested") else None)
             if target is None or "plan_id" not in d:
                 return
+            now = time.time()
+            avoid = [a for a in self._avoid(self._higher(m), (now, now + self._estimate_s(m)))
+                     if not _near(position, a["path"], a["radius_m"])]  # what we are in already, we leave
             try:
                 repair_id = nav.submit_repair(self.store, self.queue, d["plan_id"], map_version=target,
-                                              position=position, deadline_s=self.cfg.plan_deadline_s)
+                                              position=position, deadline_s=self.cfg.plan_deadline_s,
+                                              avoid=avoid)
             except (LookupError, PlanRequestInvalid) as exc:
                 failed = _ev("mission.replan_failed", f"cannot re-plan in flight: {exc}", "warning")
                 self._change(m.mission_id, lambda r: (r.with_data(replan_requested=None), [failed]))
@@ -764,6 +860,20 @@ def _distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
     la1, lo1, la2, lo2 = map(math.radians, (a[0], a[1], b[0], b[1]))
     h = math.sin((la2 - la1) / 2) ** 2 + math.cos(la1) * math.cos(la2) * math.sin((lo2 - lo1) / 2) ** 2
     return 2 * 6_371_008.8 * math.asin(math.sqrt(min(1.0, h)))
+
+
+def _near(p: tuple[float, float], path: Sequence[Sequence[float]], radius_m: float) -> bool:
+    """Whether ``p`` (lat, lon) lies within ``radius_m`` of the polyline ``path`` (local metric plane)."""
+    from shapely.geometry import LineString, Point
+
+    frame = local_frame(*p)
+    xy = wgs84_to_xy(frame, [list(q) for q in path])
+    geom = Point(xy[0]) if len(xy) == 1 else LineString(xy)
+    return bool(geom.distance(Point(0.0, 0.0)) <= radius_m)
+
+
+def _hms(t_unix_s: float) -> str:
+    return time.strftime("%H:%M:%S", time.gmtime(t_unix_s)) + " UTC"
 
 
 def _area_public(area: OperationalArea) -> dict[str, Any]:

@@ -131,7 +131,8 @@ def plan_job(store: Store, settings: Settings, plan_id: str) -> JobView | None:
 
 
 def submit_repair(store: Store, queue: JobQueue, plan_id: str, *, map_version: str,
-                  position: tuple[float, float], deadline_s: float) -> str:
+                  position: tuple[float, float], deadline_s: float,
+                  avoid: list[dict[str, Any]] | None = None) -> str:
     """Record and enqueue a repair of ``plan_id`` on ``map_version`` from ``position`` (lat, lon); its id.
 
     Raises ``LookupError`` if the plan keeps no repair state.
@@ -142,7 +143,7 @@ def submit_repair(store: Store, queue: JobQueue, plan_id: str, *, map_version: s
         raise LookupError(f"plan {plan_id} keeps no repair state")
     req = RepairCreate(map_version=map_version,
                        position={"lat_deg": position[0], "lon_deg": position[1]},  # type: ignore[arg-type]
-                       deadline_s=deadline_s)
+                       deadline_s=deadline_s, avoid=avoid or [])  # type: ignore[arg-type]
     repair_id = uuid.uuid4().hex
     plans.create_repair(repair_id, plan_id, req.model_dump(mode="json"), row.state_revision)
     queue.send_task(REPAIR_TASK, [repair_id])

@@ -10,7 +10,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["MAX_ALTITUDE_M", "LatLon", "PlanCreate", "RepairCreate"]
+__all__ = ["MAX_ALTITUDE_M", "Avoid", "LatLon", "PlanCreate", "RepairCreate"]
 
 MAX_ALTITUDE_M = 500.0
 
@@ -24,6 +24,17 @@ class LatLon(_In):
 
     lat_deg: float = Field(ge=-90.0, le=90.0, description="WGS84 latitude, degrees")
     lon_deg: float = Field(ge=-180.0, le=180.0, description="WGS84 longitude, degrees")
+
+
+class Avoid(_In):
+    """Space the plan keeps clear of: every cell within ``radius_m`` of the polyline ``path`` is forbidden
+    (the Coordination Manager passes the parts of higher-priority trajectories flown while this one flies,
+    thesis §2.2)."""
+
+    path: list[tuple[float, float]] = Field(min_length=1, max_length=5000,
+                                            description="[[lat_deg, lon_deg], ...] (one point: a disc)")
+    radius_m: float = Field(gt=0.0, le=10_000.0, description="separation kept from the polyline, metres")
+    label: str = Field(default="", max_length=120, description="whose trajectory it is (shown in errors)")
 
 
 class PlanCreate(_In):
@@ -48,6 +59,8 @@ class PlanCreate(_In):
     seed: int | None = Field(default=None, ge=0, le=2**32 - 1,
                              description="seed of randomised planners; default derived from the plan id")
     name: str = Field(default="", max_length=120)
+    avoid: list[Avoid] = Field(default_factory=list, max_length=100,
+                               description="space to keep clear of (higher-priority trajectories)")
 
 
 class RepairCreate(_In):
@@ -58,3 +71,5 @@ class RepairCreate(_In):
     compare_from_scratch: bool = Field(default=False,
                                        description="also plan from scratch on the new map, for comparison")
     deadline_s: float = Field(default=60.0, gt=0.0, le=600.0)
+    avoid: list[Avoid] = Field(default_factory=list, max_length=100,
+                               description="space to keep clear of (higher-priority trajectories)")

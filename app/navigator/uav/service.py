@@ -12,6 +12,7 @@ south-west corner), given to the problem as ``to_wgs84``.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -44,7 +45,7 @@ from app.navigator.uav.exceptions import (
     UnknownPlannerName,
 )
 from app.navigator.uav.maps import MapRepository, elos_of
-from app.navigator.uav.requests import LatLon, PlanCreate, RepairCreate
+from app.navigator.uav.requests import Avoid, LatLon, PlanCreate, RepairCreate
 from app.riskmap.geometry import MapGeometry
 
 __all__ = [
@@ -53,6 +54,7 @@ __all__ = [
     "RepairOutcome",
     "RepairState",
     "ResolvedPlan",
+    "avoid_mask",
     "execute_plan",
     "execute_repair",
     "load_map",
@@ -100,6 +102,48 @@ def locate(geometry: MapGeometry, pos: LatLon, which: str) -> tuple[int, int]:
     if not bool(geometry.frame.contains_cell(*cell)):
         raise EndpointOutsideMap(which, pos.lat_deg, pos.lon_deg, cell, geometry.shape)
     return cell
+
+
+def avoid_mask(geometry: MapGeometry, avoid: list[Avoid]) -> NDArray[np.bool_]:
+    """Cells (row 0 north) whose centre lies within ``radius_m`` of an :class:`Avoid` polyline.
+
+    >>> g = MapGeometry(10, 10, 10.0, 45.0, 7.0)
+    >>> lat, lon = g.cell_to_wgs84(5, 5)
+    >>> int(avoid_mask(g, [Avoid(path=[(float(lat), float(lon))], radius_m=10.5)]).sum())  # centre + 4
+    5
+    >>> int(avoid_mask(g, []).sum())
+    0
+    """
+    rows, cols = geometry.shape
+    mask = np.zeros((rows, cols), dtype=bool)
+    if not avoid:
+        return mask
+    rr, cc = np.mgrid[0:rows, 0:cols]
+    centres = np.column_stack([rr.ravel(), cc.ravel()]).astype(np.float64)
+    for a in avoid:
+        pts = np.asarray(a.path, dtype=np.float64)
+        r, c = geometry.frame.wgs84_to_cell_float(pts[:, 0], pts[:, 1])
+        poly = np.column_stack([np.asarray(r, dtype=np.float64), np.asarray(c, dtype=np.float64)])
+        radius = a.radius_m / geometry.cell_size_m
+        if len(poly) == 1:
+            poly = np.vstack([poly, poly])
+        best = np.full(len(centres), np.inf)
+        for p0, p1 in itertools.pairwise(poly):
+            d = p1 - p0
+            L2 = float(d @ d)
+            t = np.zeros(len(centres)) if L2 == 0.0 else np.clip(((centres - p0) @ d) / L2, 0.0, 1.0)
+            q = p0 + t[:, None] * d
+            best = np.minimum(best, np.hypot(*(centres - q).T))
+        mask |= (best <= radius).reshape(rows, cols)
+    return mask
+
+
+def _with_avoid(problem: PlanningProblem, geometry: MapGeometry, avoid: list[Avoid]) -> PlanningProblem:
+    if not avoid:
+        return problem
+    risk = np.array(problem.risk_per_h, dtype=np.float64, copy=True)
+    risk[avoid_mask(geometry, avoid)] = -1.0
+    return replace(problem, risk_per_h=risk)
 
 
 def _check_flyable(
@@ -170,6 +214,7 @@ def resolve_plan(
     elos = req.elos_per_h if req.elos_per_h is not None else elos_of(stored)
     problem = _problem(stored, start, goal, cruise_speed_mps=req.cruise_speed_mps,
                        turn_radius_m=req.turn_radius_m, elos_per_h=elos)
+    problem = _with_avoid(problem, geo, req.avoid)
     rc = risk_cost_grid(problem)
     _check_flyable(problem, rc, start, "start")
     _check_flyable(problem, rc, goal, "goal")
@@ -286,6 +331,7 @@ def prepare_repair(state: RepairState, req: RepairCreate, repo: MapRepository) -
     cell = locate(geo, req.position, "position")
     new_problem = replace(state.problem, risk_per_h=np.asarray(stored.total_per_h, dtype=np.float64),
                           map_version=str(stored.version_id))
+    new_problem = _with_avoid(new_problem, geo, req.avoid)
     rc_new = risk_cost_grid(new_problem)
     _check_flyable(new_problem, rc_new, cell, "position")
     idx = None

@@ -242,3 +242,53 @@ def test_emergency_raises_priority_and_tells_the_missions_sharing_the_area(world
     notified = [e for e in mgr.missions.events(high.mission_id) if e.name == "mission.notified"]
     assert notified and notified[0].data["replan"] is True
     assert high2.data["replan_requested"]
+
+
+def _plan(mgr: CoordinationManager, mission_id: str) -> Any:
+    for _ in range(40):
+        mgr.tick(mission_id)
+        m = mgr.get(mission_id)
+        if m.state != "planning":
+            return m
+    return mgr.get(mission_id)
+
+
+def test_a_lower_priority_mission_keeps_its_separation_in_space_and_time(world):
+    from app.coordinator.intent import timetables_conflict
+    from app.coordinator.service import timetable_of
+
+    mgr, fleet, _ = world
+    start2 = ll(32, 6)  # 28 m from uav-1: the two cannot take off together
+    fleet.views["uav-2"] = View(telemetry={"lat_deg": start2["lat_deg"], "lon_deg": start2["lon_deg"],
+                                           "alt_rel_m": 0.0, "armed": False, "landed": True})
+    high = mgr.create(_req(vehicle_id="uav-2", mission_type="public_safety", goal=ll(30, 75)), "op")
+    high = _plan(mgr, high.mission_id)
+    assert high.state == "planned", high.reason
+    low = mgr.create(_req(mission_type="recreational", goal=ll(50, 75)), "op")
+    low = _plan(mgr, low.mission_id)
+    assert low.state == "planned", low.reason
+    t_high, t_low = timetable_of(high.data), timetable_of(low.data)
+    sep_m, sep_s = mgr.cfg.separation_m, mgr.cfg.separation_s
+    assert not timetables_conflict(t_low, t_high, separation_m=sep_m, separation_s=sep_s)
+    assert timetables_conflict(t_low.shifted(t_high.departure_unix_s - t_low.departure_unix_s), t_high,
+                               separation_m=sep_m, separation_s=sep_s)  # taking off together would conflict
+    assert t_low.departure_unix_s > t_high.departure_unix_s
+    names = [e.name for e in mgr.missions.events(low.mission_id)]
+    assert "mission.yielding" in names
+    # the higher one is not bothered by the lower one
+    assert "mission.yielding" not in [e.name for e in mgr.missions.events(high.mission_id)]
+
+
+def test_a_new_higher_priority_mission_makes_a_planned_lower_one_plan_again(world):
+    mgr, fleet, _ = world
+    low = _plan(mgr, mgr.create(_req(mission_type="recreational",
+                                     departure_unix_s=time.time() + 600), "op").mission_id)
+    assert low.state == "planned"
+    start2 = ll(32, 6)
+    fleet.views["uav-2"] = View(telemetry={"lat_deg": start2["lat_deg"], "lon_deg": start2["lon_deg"],
+                                           "alt_rel_m": 0.0, "armed": False, "landed": True})
+    high = mgr.create(_req(vehicle_id="uav-2", mission_type="emergency"), "op")
+    assert mgr.get(low.mission_id).data.get("replan_requested")
+    mgr.tick(low.mission_id)
+    assert mgr.get(low.mission_id).state == "planning"
+    assert high.priority > low.priority
