@@ -295,9 +295,10 @@ def _risk_chart_svg(plan: Mapping[str, Any] | None, elos: float | None) -> str:
                'stroke-width="1.5"/>')
     if elos:
         ye = y(elos)
+        ty = ye - 4 if ye - 4 > top + 12 else ye + 13  # the label below the line at the top of the plot
         out.append(f'<line class="elos" x1="{left}" x2="{left + pw}" y1="{ye:.1f}" y2="{ye:.1f}" '
                    f'stroke="#b91c1c" stroke-width="1.5" stroke-dasharray="6 3"/><text x="{left + pw - 4}" '
-                   f'y="{ye - 4:.1f}" font-size="11" text-anchor="end" fill="#b91c1c">'
+                   f'y="{ty:.1f}" font-size="11" text-anchor="end" fill="#b91c1c">'
                    f'ELOS {_sci(elos)} /h</text>')
     out.append("</svg>")
     return "".join(out)
@@ -401,14 +402,14 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
 
     share_rows = [(f"of which revision {p.get('revision', k)}", _sci(s))
                   for k, (p, s) in enumerate(zip(revs, shares, strict=False))]
-    parts.append("<section><h2>Risk of the flight</h2>" + _dl([
+    parts.append("<section class=\"wide\"><h2>Risk of the flight</h2>" + _dl([
         ("expected casualties (plan in force)", _sci(metrics.get("expected_casualties"))),
         ("expected casualties of the flight", _sci(total_ec)),
         *share_rows,
-        ("length", f"{_fixed(metrics.get('length_m'))} m"),
-        ("flight time", f"{_fixed(metrics.get('flight_time_s'))} s"),
-        ("mean risk", f"{_sci(metrics.get('mean_risk_per_h'))} /h"),
-        ("max risk", f"{_sci(max_r)} /h"),
+        ("length (plan in force)", f"{_fixed(metrics.get('length_m'))} m"),
+        ("flight time (plan in force)", f"{_fixed(metrics.get('flight_time_s'))} s"),
+        ("mean risk (plan in force)", f"{_sci(metrics.get('mean_risk_per_h'))} /h"),
+        ("max risk (plan in force)", f"{_sci(max_r)} /h"),
         ("ELOS", f"{_sci(elos)} /h"),
         ("ELOS compliant", verdict),
     ]) + "<p class=\"muted\">Expected casualties: the integral of R dt along the path (R per hour, dt in "

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,6 +32,14 @@ def page_map(system):
     RiskMapRepository(system.root / "data" / "riskmaps").save(
         StoredRiskMap(MAP_VERSION, GEO, risk, {}, {"elos_per_h": 1e-6}))
     return GEO
+
+
+@pytest.fixture
+def shots(tmp_path) -> Path:
+    """Screenshots go to ``CLOUDNAV_PAGES_SCREENSHOTS`` (a folder) if set, else to the test's tmp_path."""
+    folder = Path(os.environ.get("CLOUDNAV_PAGES_SCREENSHOTS") or tmp_path)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 def watch(page, system) -> tuple[list[str], list[str]]:
@@ -80,7 +90,7 @@ def test_page_draws_the_buildings_and_the_drones(system, page):
     only_the_server(requests, system)
 
 
-def test_page_fits_a_phone(system):
+def test_page_fits_a_phone(system, shots):
     from tests.integration.conftest import chromium
 
     with chromium() as browser:
@@ -94,6 +104,7 @@ def test_page_fits_a_phone(system):
         assert box and box["width"] >= 350 and box["height"] >= 250, box
         for sel in ("#f-submit", "#f-vehicle", "#f-alt"):
             assert page.locator(sel).bounding_box()["height"] >= 40, sel
+        page.screenshot(path=str(shots / "missions-390.png"), full_page=True)
         assert not errors, errors
 
 
@@ -117,7 +128,8 @@ def test_form_errors_are_shown_from_the_error_body(system, page):
     only_the_server(requests, system)
 
 
-def test_mission_requested_from_the_form_is_drawn_flown_and_raised_to_emergency(system, page, page_map):
+def test_mission_requested_from_the_form_is_drawn_flown_and_raised_to_emergency(
+        system, page, page_map, shots):
     requests, errors = watch(page, system)
     open_page(page, system)
     page.wait_for_selector('#f-vehicle option[value="uav-1"]', state="attached", timeout=15_000)
@@ -175,6 +187,9 @@ def test_mission_requested_from_the_form_is_drawn_flown_and_raised_to_emergency(
     near = min(math.hypot((second[0] - a) * 111_195, (second[1] - b) * 111_195 * math.cos(math.radians(a)))
                for a, b in path)
     assert near < 60.0, f"the drone is {near:.0f} m from its planned path's vertices"
+    page.screenshot(path=str(shots / "missions-flying.png"))
+    # a stored version made without a job of this server has no picture: the page says so
+    assert "no picture" in page.locator('[data-testid="riskmap-state"]').inner_text()
     # the timeline follows the mission's WebSocket
     assert page.locator('#timeline li[data-name="mission.planned"]').count() == 1
 
