@@ -204,3 +204,59 @@ def test_mission_requested_from_the_form_is_drawn_flown_and_raised_to_emergency(
                ("aborted", "completed"), 60, 0.5, "the mission ended")
     assert not errors, errors
     only_the_server(requests, system)
+
+
+HELSINKI_MAP = {
+    "area": {"bbox": [24.9380, 60.1665, 24.9500, 60.1725]},
+    "cell_size_m": 10,
+    "aircraft": "phantom4",
+    "altitude_m": {"mean": 40, "std": 5},
+    "sources": {"population": {"kind": "uniform", "density_ppl_per_m2": 0.00002}},
+    "params": {"n_samples": 2000, "seed": 5},
+    "label": "mission page test (uniform population)",
+}
+
+
+def test_the_risk_map_of_a_mission_is_overlaid_and_toggles(system, page, shots):
+    r = system.http.post("/api/v1/riskmaps", json=HELSINKI_MAP)
+    assert r.status_code in (200, 202), r.text
+    job = r.json()
+
+    def built():
+        j = system.http.get(f"/api/v1/riskmaps/{job['id']}").json()
+        assert j["state"] != "failed", j
+        return j if j["state"] == "succeeded" else None
+
+    done = wait_until(built, 240, 0.5, "the Helsinki risk map")
+    assert done["wgs84_bounds"]
+    requests, errors = watch(page, system)
+    open_page(page, system)
+    page.wait_for_selector(f'#f-riskmap option[value="{job["id"]}"]', state="attached", timeout=10_000)
+    page.wait_for_selector('#f-vehicle option[value="uav-2"]', state="attached", timeout=15_000)
+    page.select_option("#f-vehicle", "uav-2")
+    page.select_option("#f-riskmap", job["id"])
+    page.click("#advanced summary")
+    page.fill("#f-planner", "riskastar")
+    box = page.locator("#map").bounding_box()
+    page.locator("#map").click(position={"x": box["width"] / 2 + 120, "y": box["height"] / 2 - 60})
+    page.click("#f-submit")
+    ok = page.locator('[data-testid="form-result"].ok')
+    ok.wait_for(timeout=15_000)
+    mission_id = ok.inner_text().split()[1]
+    overlay = page.locator("img.riskmap-overlay")
+    overlay.wait_for(timeout=30_000)
+    assert overlay.get_attribute("src").startswith("blob:")
+    assert job["id"] in page.locator('[data-testid="riskmap-state"]').inner_text()
+    page.screenshot(path=str(shots / "missions-riskmap.png"))
+    page.uncheck("#show-riskmap")
+    assert page.locator("img.riskmap-overlay").count() == 0
+    page.check("#show-riskmap")
+    assert page.locator("img.riskmap-overlay").count() == 1
+    page.uncheck("#show-buildings")
+    assert page.locator(".leaflet-overlay-pane svg path").count() < 50
+    page.check("#show-buildings")
+    system.http.post(f"/api/v1/missions/{mission_id}/abort")
+    wait_until(lambda: system.http.get(f"/api/v1/missions/{mission_id}").json()["state"] in
+               ("aborted", "completed", "failed"), 60, 0.5, "the mission ended")
+    assert not errors, errors
+    only_the_server(requests, system)

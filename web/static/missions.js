@@ -20,6 +20,12 @@ const state = {
   riskVersion: null, timer: null, priorities: [], riskmapIds: new Set(),
 };
 
+// the succeeded risk-map jobs of GET /api/v1/riskmaps ({jobs, versions}): the maps with a picture on this server
+function storedMaps(body) {
+  const jobs = Array.isArray(body) ? body : (body && body.jobs) || [];
+  return jobs.filter((j) => j.state === "succeeded");
+}
+
 function banner(text) { const b = $("banner"); b.hidden = !text; b.textContent = text || ""; }
 function failed(err) { if (!(err instanceof AuthError)) banner(String(err && err.message || err)); }
 function fmt(x, d = 1) { return x == null || Number.isNaN(Number(x)) ? "–" : Number(x).toFixed(d); }
@@ -135,12 +141,17 @@ async function loadChoices() {
     if (state.priorities.some((p) => p.mission_type === "delivery")) sel.value = "delivery";
     renderLegend();
   } catch (err) { failed(err); }
+  await loadRiskMaps();
+}
+
+async function loadRiskMaps() {
   try {
-    const maps = await apiJson("/api/v1/riskmaps");
-    const ok = (Array.isArray(maps) ? maps : maps.items || []).filter((m) => m.state === "succeeded");
+    const ok = storedMaps(await apiJson("/api/v1/riskmaps"));
     state.riskmapIds = new Set(ok.map((m) => m.id));
-    $("f-riskmap").replaceChildren(el("option", "build one for the area", { value: "" }),
-      ...ok.map((m) => el("option", `${m.label || m.id} (${m.id})`, { value: m.id })));
+    const sel = $("f-riskmap"), keep = sel.value;
+    sel.replaceChildren(el("option", "build one for the area", { value: "" }),
+      ...ok.map((m) => el("option", `${m.label || m.id} (${m.id.slice(0, 8)})`, { value: m.id })));
+    if (state.riskmapIds.has(keep)) sel.value = keep;
   } catch (err) { if (!(err instanceof AuthError)) $("riskmap-state").textContent = "stored risk maps unavailable"; }
 }
 
@@ -354,15 +365,28 @@ function renderDetail() {
   if (m.map_version && m.map_version !== state.riskVersion) showRiskMap(m.map_version);
 }
 
+// preview.png is the map (cols*s x rows*s px, north up) followed on its right by a 110 px colour bar: keep the
+// map part only, so the picture lies on the map's bounds (a blob: URL of a canvas, nothing leaves the page)
+async function mapPartOf(blob, geometry) {
+  const bitmap = await createImageBitmap(blob);
+  const cols = geometry && geometry.cols, rows = geometry && geometry.rows;
+  const s = cols ? (bitmap.width - 110) / cols : 0;
+  if (!(s >= 1) || !rows || rows * s > bitmap.height) return URL.createObjectURL(blob);   // not that layout
+  const cv = document.createElement("canvas");
+  cv.width = Math.round(cols * s); cv.height = Math.round(rows * s);
+  cv.getContext("2d").drawImage(bitmap, 0, 0, cv.width, cv.height, 0, 0, cv.width, cv.height);
+  const part = await new Promise((ok) => cv.toBlob(ok, "image/png"));
+  return URL.createObjectURL(part || blob);
+}
+
 async function showRiskMap(version) {
   state.riskVersion = version;
   if (state.riskmap) { state.riskmap.remove(); state.riskmap = null; }
+  if (state.riskmapUrl) { URL.revokeObjectURL(state.riskmapUrl); state.riskmapUrl = null; }
   const st = $("riskmap-state");
   try {
     if (!state.riskmapIds.has(version)) {   // a version stored without a job of this server has no picture here
-      const maps = await apiJson("/api/v1/riskmaps");
-      state.riskmapIds = new Set((Array.isArray(maps) ? maps : maps.items || [])
-        .filter((m) => m.state === "succeeded").map((m) => m.id));
+      state.riskmapIds = new Set(storedMaps(await apiJson("/api/v1/riskmaps")).map((m) => m.id));
       if (!state.riskmapIds.has(version)) { st.textContent = `risk map ${version}: no picture on this server`; return; }
     }
     const info = await apiJson(`/api/v1/riskmaps/${encodeURIComponent(version)}`);
@@ -370,10 +394,12 @@ async function showRiskMap(version) {
     if (!b || b.length !== 4) { st.textContent = `risk map ${version}: no bounds`; return; }
     const blob = await apiBlob(`/api/v1/riskmaps/${encodeURIComponent(version)}/preview.png`);
     if (state.riskVersion !== version) return;
-    const url = URL.createObjectURL(blob);
+    const url = await mapPartOf(blob, info.geometry);
+    if (state.riskVersion !== version) { URL.revokeObjectURL(url); return; }
+    state.riskmapUrl = url;
     state.riskmap = L.imageOverlay(url, [[b[1], b[0]], [b[3], b[2]]], { opacity: 0.55, interactive: false, className: "riskmap-overlay" });
     if ($("show-riskmap").checked) state.riskmap.addTo(state.map);
-    st.textContent = `risk map ${version}`;
+    st.textContent = `risk map ${version} (colours: log scale 1e-10 … 1e-4 /h, black: no-fly)`;
   } catch (err) {
     if (!(err instanceof AuthError)) st.textContent = `risk map ${version}: not shown (${err.message || err})`;
   }
@@ -418,6 +444,7 @@ function start() {
     $("d-abort").addEventListener("click", () => action("abort"));
     $("d-emergency").addEventListener("click", () => action("emergency"));
     $("d-report").addEventListener("click", openReport);
+    $("f-riskmap").addEventListener("focus", loadRiskMaps);   // maps built since the page opened
   }
   connectFleet();
   loadChoices();
