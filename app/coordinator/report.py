@@ -16,6 +16,8 @@ HTML-escaped.
 
 from __future__ import annotations
 
+import base64
+import io
 import itertools
 import math
 import time
@@ -23,7 +25,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from typing import Any
 
-__all__ = ["MAP_SIZE_PX", "REPORT_CSS", "expected_casualties_flown", "render_report"]
+__all__ = ["MAP_SIZE_PX", "PREVIEW_BAR_PX", "REPORT_CSS", "expected_casualties_flown", "render_report",
+           "riskmap_data_url"]
 
 #: the stylesheet of the report (the CSP allows no inline ``<style>``)
 REPORT_CSS = "/static/missions.css"
@@ -31,6 +34,10 @@ REPORT_CSS = "/static/missions.css"
 MAP_SIZE_PX = (640, 480)
 CHART_SIZE_PX = (640, 260)
 _M_PER_DEG_LAT = 111_320.0
+
+#: width of the colour bar right of the map in a risk map's ``preview.png``
+#: (:func:`app.navigator.maps.formats.outputs.render_preview`)
+PREVIEW_BAR_PX = 110
 
 #: colour of each plan revision in the map (offline = 0), cycling
 _REVISION_COLOURS = ("#1f5fbf", "#c2410c", "#7e22ce", "#0f766e", "#be185d")
@@ -304,6 +311,35 @@ def _risk_chart_svg(plan: Mapping[str, Any] | None, elos: float | None) -> str:
     return "".join(out)
 
 
+def riskmap_data_url(preview_png: bytes, rows: int, cols: int) -> str:
+    """The map part of a risk map's ``preview.png`` (``cols*s x rows*s`` px, north up; its colour bar cut
+    off) as a ``data:image/png;base64,...`` URL, for ``render_report(riskmap_png_url=...)``: the picture then
+    lies exactly on the map's ``wgs84_bounds`` and the report needs no request to show it.
+
+    >>> from PIL import Image
+    >>> buf = io.BytesIO(); Image.new("RGB", (2 * 3 + PREVIEW_BAR_PX, 256)).save(buf, "PNG")
+    >>> riskmap_data_url(buf.getvalue(), rows=2, cols=3).startswith("data:image/png;base64,")
+    True
+    """
+    from PIL import Image
+
+    src = Image.open(io.BytesIO(preview_png))
+    s = (src.width - PREVIEW_BAR_PX) / cols if cols > 0 else 0
+    img: Image.Image = src
+    if s >= 1 and rows * s <= src.height:
+        img = src.crop((0, 0, round(cols * s), round(rows * s)))
+    out = io.BytesIO()
+    img.save(out, format="PNG")
+    return "data:image/png;base64," + base64.b64encode(out.getvalue()).decode("ascii")
+
+
+def _plain(v: Any) -> str:
+    """A parameter value as text: enums by value, {mean, std} / {low, high} as 'mean 0.7, std 0.2'."""
+    if isinstance(v, Mapping):
+        return ", ".join(f"{k} {_plain(x)}" for k, x in v.items())
+    return str(getattr(v, "value", v))
+
+
 def _dl(rows: Iterable[tuple[str, Any]]) -> str:
     return "<dl>" + "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in rows) + "</dl>"
 
@@ -321,10 +357,12 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
     events
         Its events (``GET /api/v1/missions/{id}/events``), in ``seq`` order.
     riskmap_png_url
-        The risk-map picture drawn under the map (a ``data:image/png;base64,...`` URL keeps the page
-        self-contained; the CSP allows ``data:`` images), or None.
+        The risk-map picture drawn under the map, north up, stretched over the map's bounds: the map part
+        of ``preview.png`` only (:func:`riskmap_data_url` crops it and makes a ``data:`` URL, which keeps the
+        page self-contained; the CSP allows ``data:`` images), or None.
     aircraft
-        The aircraft's parameters (any flat mapping, shown as a table), or None.
+        The aircraft's parameters (e.g. ``dataclasses.asdict(get_aircraft(id))``; nested mappings such as
+        ``{mean, std}`` are shown inline), or None.
     elos_per_h
         The ELOS, casualties per hour; default ``plan.metrics.elos_per_h``.
     riskmap
@@ -376,7 +414,8 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
     ]) + "</section>")
     ac_rows: list[tuple[str, Any]] = [("model", mission.get("aircraft") or "–")]
     if aircraft:
-        ac_rows += [(str(k), v) for k, v in aircraft.items() if not isinstance(v, (dict, list))]
+        ac_rows += [(str(k), "–" if v is None else _plain(v)) for k, v in aircraft.items()
+                    if not isinstance(v, (list, tuple))]
     parts.append("<section><h2>Aircraft</h2>" + _dl(ac_rows) + "</section>")
     bbox = area.get("bbox")
     parts.append("<section><h2>Operational area</h2>" + _dl([

@@ -9,7 +9,7 @@ from typing import ClassVar
 
 import pytest
 
-from app.coordinator.report import expected_casualties_flown, render_report
+from app.coordinator.report import PREVIEW_BAR_PX, expected_casualties_flown, render_report, riskmap_data_url
 
 HOSTILE = "<img src=x onerror=alert(1)>"
 PATH0 = [[60.1690, 24.9420], [60.1700, 24.9440], [60.1712, 24.9455]]
@@ -216,3 +216,35 @@ def test_degenerate_mission_renders():
     text = " ".join(t.text)
     assert "Nothing to draw" in text and "No risk profile" in text
     assert re.search(r"expected casualties of the flight\s*–", text)
+
+
+def test_riskmap_data_url_keeps_the_map_part_of_the_preview():
+    import base64
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from app.navigator.maps.formats.outputs import render_preview
+
+    values = np.full((20, 30), 1e-7)
+    values[0, 0] = -1.0  # a forbidden (black) cell at the north-west corner
+    buf = io.BytesIO()
+    render_preview(values).save(buf, format="PNG")
+    url = riskmap_data_url(buf.getvalue(), rows=20, cols=30)
+    assert url.startswith("data:image/png;base64,")
+    img = Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1])))
+    s = 13  # render_preview's scale: ceil(256 / 20)
+    assert img.size == (30 * s, 20 * s) and PREVIEW_BAR_PX == 110
+    assert img.getpixel((0, 0)) == (0, 0, 0) and img.getpixel((30 * s - 1, 20 * s - 1)) != (255, 255, 255)
+
+
+def test_aircraft_parameters_are_shown_inline(mission):
+    from dataclasses import asdict
+
+    from app.riskmap.aircraft import get_aircraft
+
+    text = " ".join(parse(render(mission, aircraft=asdict(get_aircraft("evo")))).text)
+    for s in ("ADPM EVO", "multirotor", "0.3", "mean 0.7, std 0.2", "low 0.0, high 9.7",
+              "ballistic_per_h 0.015"):
+        assert s in text, s
