@@ -101,6 +101,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             fleet_service.stop()
             store.close()
+            if (quick := getattr(app.state, "quick_redis", None)) is not None:
+                quick.close()  # the rate limiter's and broker's Redis client, made on first use
 
     app = FastAPI(
         title="CloudNav",

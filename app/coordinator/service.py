@@ -40,6 +40,7 @@ from app.coordinator.priorities import EMERGENCY_DECLARED_PRIORITY, UnknownMissi
 from app.coordinator.requests import MissionCreate
 from app.coordinator.timetable import Timetable, Tolerances, off_schedule
 from app.navigation import PlannerRegistry, default_registry
+from app.navigator.jobs import JobQueue
 from app.navigator.maps.exceptions import InvalidJobRequest
 from app.navigator.uav import missions as nav
 from app.navigator.uav.exceptions import PlanRequestInvalid
@@ -150,7 +151,7 @@ def _latlon(p: Sequence[float]) -> tuple[float, float]:
 class CoordinationManager:
     """Missions: requests, state machine, monitoring. Thread-safe; one per API process."""
 
-    def __init__(self, settings: Settings, store: Store, fleet: FleetPort, queue: nav.JobQueue, redis: _Redis,
+    def __init__(self, settings: Settings, store: Store, fleet: FleetPort, queue: JobQueue, redis: _Redis,
                  *, registry: PlannerRegistry | None = None, owner: str | None = None,
                  workers: int = 8) -> None:
         self.settings = settings

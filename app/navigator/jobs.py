@@ -40,6 +40,7 @@ __all__ = [
     "InvalidTransition",
     "JobKind",
     "JobPublisher",
+    "JobQueue",
     "JobRecord",
     "JobState",
     "NullJobPublisher",
@@ -224,6 +225,19 @@ def advance(
         updated_unix_s=now_unix_s,
         **changes,
     )
+
+
+# ------------------------------------------------------------------------------------- the job queue
+class JobQueue(Protocol):
+    """Where jobs are handed to the workers (the port; the API's :class:`~app.api.deps.Broker` in production).
+
+    :meth:`check` raises if no job can be taken now (call it before recording a job); :meth:`send_task`
+    publishes once and raises if the broker did not take the job.
+    """
+
+    def check(self) -> None: ...
+
+    def send_task(self, name: str, args: list[str]) -> None: ...
 
 
 # ------------------------------------------------------------------------------------- task names

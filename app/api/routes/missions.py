@@ -30,7 +30,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from app.api.audit import audited
 from app.api.auth import Principal, Role
-from app.api.deps import WS_NOT_FOUND, Commander, Reader, StoreDep, StreamReader, require
+from app.api.deps import WS_NOT_FOUND, Broker, Commander, Reader, StoreDep, StreamReader, require
 from app.api.errors import error_responses
 from app.api.schemas import (
     MissionCreate,
@@ -57,7 +57,8 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 
     settings = app.state.settings
     client = redis.Redis.from_url(settings.redis.url, socket_timeout=2.0, socket_connect_timeout=2.0)
-    manager = CoordinationManager(settings, app.state.store, app.state.fleet, app.state.celery, client)
+    broker = Broker(app.state.celery, client)  # jobs recorded only if the queue takes them
+    manager = CoordinationManager(settings, app.state.store, app.state.fleet, broker, client)
     app.state.missions = manager
     manager.start()
     try:
@@ -109,7 +110,7 @@ def mission_public(m: MissionRecord, track: list[tuple[float, float, float, floa
 
 
 @router.post("/missions", status_code=status.HTTP_202_ACCEPTED, response_model=MissionPublic,
-             responses=error_responses(401, 403, 409, 422),
+             responses=error_responses(401, 403, 409, 422, 503),
              summary="Request a drone mission: operational area and priority assigned, risk map and plan "
                      "computed, mission uploaded and flown (follow it on GET or the WebSocket)")
 def create_mission(body: MissionCreate, response: Response, store: StoreDep, manager: Manager,
@@ -135,7 +136,7 @@ def list_priorities(manager: Manager, _: Reader) -> list[dict[str, Any]]:
     return [{"mission_type": k, "priority": v} for k, v in sorted(table.items(), key=lambda kv: -kv[1])]
 
 
-@router.get("/missions/{mission_id}", response_model=MissionPublic, responses=error_responses(401, 404),
+@router.get("/missions/{mission_id}", response_model=MissionPublic, responses=error_responses(401, 404, 422),
             summary="One mission: state, reason, area, priority, plan, timetable, flown track, current item")
 def get_mission(mission_id: str, manager: Manager, _: Reader) -> dict[str, Any]:
     m = manager.get(mission_id)
@@ -152,7 +153,7 @@ def mission_events(mission_id: str, manager: Manager, _: Reader,
 
 
 @router.get("/missions/{mission_id}/intent", response_model=dict[str, Any],
-            responses=error_responses(401, 404),
+            responses=error_responses(401, 404, 422),
             summary="The mission's operational intent: ASTM F3548-21 4D volumes of its plan in force")
 def mission_intent(mission_id: str, manager: Manager, _: Reader) -> dict[str, Any]:
     m = manager.get(mission_id)
@@ -176,15 +177,15 @@ def _action(name: str, fn: Callable[[CoordinationManager, str, str], MissionReco
 
 
 router.post("/missions/{mission_id}/abort", response_model=MissionPublic,
-            responses=error_responses(401, 403, 404, 409),
+            responses=error_responses(401, 403, 404, 409, 422),
             summary="Abort: a flying vehicle returns to launch; the mission ends aborted")(
     _action("abort", CoordinationManager.abort))
 router.post("/missions/{mission_id}/emergency", response_model=MissionPublic,
-            responses=error_responses(401, 403, 404, 409),
+            responses=error_responses(401, 403, 404, 409, 422),
             summary="Declare an emergency: highest priority; missions sharing the area give way")(
     _action("emergency", CoordinationManager.emergency))
 router.post("/missions/{mission_id}/replan", response_model=MissionPublic,
-            responses=error_responses(401, 403, 404, 409),
+            responses=error_responses(401, 403, 404, 409, 422),
             summary="Re-plan (in flight: from the vehicle's position) and upload the updated mission")(
     _action("replan", CoordinationManager.request_replan))
 

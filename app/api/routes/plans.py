@@ -15,14 +15,13 @@ the job.
 from __future__ import annotations
 
 import io
-import uuid
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
 
 import app.store.plans as _plan_tables  # noqa: F401  (registers the plan tables before create_schema)
 from app.api.auth import Principal, Role
-from app.api.deps import Broker, BrokerDep, BrokerUnavailable, Reader, SettingsDep, StoreDep, require
+from app.api.deps import BrokerDep, Reader, SettingsDep, StoreDep, require
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import (
     PlanCreate,
@@ -33,10 +32,9 @@ from app.api.schemas import (
     RepairPublic,
 )
 from app.navigation import default_registry
-from app.navigator.jobs import JobKind
 from app.navigator.uav.exceptions import PlanRequestInvalid
 from app.navigator.uav.files import PlanFiles
-from app.navigator.uav.jobs import OFFLINE_REVISION
+from app.navigator.uav.jobs import OFFLINE_REVISION, enqueue_plan, enqueue_repair
 from app.navigator.uav.maps import open_map_repository
 from app.navigator.uav.service import load_map, prepare_repair, resolve_plan
 from app.settings import Settings
@@ -47,8 +45,6 @@ router = APIRouter(prefix="/api/v1", tags=["plans"])
 PLAN_ROLES = frozenset({Role.OPERATOR, Role.SERVICE})
 PlanRequester = Annotated[Principal, Depends(require(PLAN_ROLES, "request plans"))]
 
-PLAN_TASK = "cloudnav.plan"
-REPAIR_TASK = "cloudnav.plan_repair"
 
 
 def _registry(request: Request) -> Any:
@@ -108,16 +104,6 @@ def _repair_resource(row: RepairRecord, settings: Settings, *, with_result: bool
     return out
 
 
-def _send_or_discard(broker: Broker, plans: PlanStore, task: str, kind: JobKind, job_id: str) -> None:
-    """Enqueue the job just recorded; if the broker refuses it, delete the record (never a job that was not
-    enqueued) and answer 503."""
-    try:
-        broker.send_task(task, [job_id])
-    except BrokerUnavailable:
-        plans.jobs.discard(kind, job_id)
-        raise
-
-
 def _plan_or_404(plans: PlanStore, plan_id: str) -> PlanRecord:
     row = plans.get_plan(plan_id) if len(plan_id) <= 32 else None
     if row is None:
@@ -156,13 +142,9 @@ def list_planners(request: Request, _: Reader) -> list[dict[str, Any]]:
 def create_plan(body: PlanCreate, request: Request, response: Response, store: StoreDep,
                 settings: SettingsDep, broker: BrokerDep, who: PlanRequester) -> Any:
     resolve_plan(body, open_map_repository(settings.data_dir), _registry(request), seed=0)
-    broker.check()
-    plans = PlanStore(store)
-    plan_id = uuid.uuid4().hex
-    row = plans.create_plan(plan_id, body.model_dump(mode="json"), name=body.name, owner=who.name)
-    _send_or_discard(broker, plans, PLAN_TASK, JobKind.PLAN, plan_id)
-    response.headers["Location"] = f"/api/v1/plans/{plan_id}"
-    return _plan_resource(row, settings, plans)
+    row = enqueue_plan(store, broker, body, owner=who.name)
+    response.headers["Location"] = f"/api/v1/plans/{row.plan_id}"
+    return _plan_resource(row, settings, PlanStore(store))
 
 
 @router.get("/plans", response_model=list[PlanSummaryPublic], responses=error_responses(401, 422),
@@ -230,11 +212,8 @@ def create_repair(plan_id: str, body: RepairCreate, response: Response, store: S
     files = PlanFiles(settings.data_dir, plan_id)
     state = files.load_state(row.state_revision, with_tree=False)  # StateMissing: 409 by the handlers
     prepare_repair(state, body, open_map_repository(settings.data_dir))
-    broker.check()
-    repair_id = uuid.uuid4().hex
-    rrow = plans.create_repair(repair_id, plan_id, body.model_dump(mode="json"), row.state_revision)
-    _send_or_discard(broker, plans, REPAIR_TASK, JobKind.REPAIR, repair_id)
-    response.headers["Location"] = f"/api/v1/plans/{plan_id}/repairs/{repair_id}"
+    rrow = enqueue_repair(store, broker, plan_id, body, row.state_revision)
+    response.headers["Location"] = f"/api/v1/plans/{plan_id}/repairs/{rrow.repair_id}"
     return _repair_resource(rrow, settings)
 
 

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +30,6 @@ import app.store.riskmaps  # noqa: F401  (registers the risk-map tables before c
 from app.api.deps import (
     WS_NOT_FOUND,
     BrokerDep,
-    BrokerUnavailable,
     Commander,
     Reader,
     SettingsDep,
@@ -44,14 +41,12 @@ from app.api.errors import ApiError, error_responses
 from app.api.schemas import PopulationCreate, RiskMapCreate, RiskMapJobPublic, RiskMapsPublic
 from app.api.streaming import ChannelWake, Deltas, StreamSource, serve_stream
 from app.navigator.jobs import JobKind, job_channel
-from app.navigator.maps.exceptions import InvalidJobRequest
-from app.navigator.maps.jobs import JobRecord, JobState, advance
+from app.navigator.maps.jobs import JobRecord, JobState, revive_if_stale, submit_riskmap_job
 from app.navigator.maps.repository import RiskMapRepository
-from app.navigator.maps.schema import validate_request, with_population
+from app.navigator.maps.schema import with_population
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
-from workers.riskmap_tasks import TASK_NAME
 
 router = APIRouter(prefix="/api/v1", tags=["riskmaps"])
 log = logging.getLogger(__name__)
@@ -73,63 +68,10 @@ def _repo(settings: Settings) -> RiskMapRepository:
     return RiskMapRepository(settings.data_dir / "riskmaps")
 
 
-def _enqueue(broker: Any, job_id: str) -> None:
-    """Send the job to the app's default queue (``settings.celery.queue``); :class:`BrokerUnavailable` if the
-    broker does not take it (``broker``: a :class:`~app.api.deps.Broker`)."""
-    broker.send_task(TASK_NAME, [job_id])
-
-
-def _resend(broker: Any, job_id: str) -> None:
-    """:func:`_enqueue` of a job the broker had taken before: during an outage it stays as it is (the next
-    look at it after ``stale_after_s`` tries again, as does the broker's own redelivery)."""
-    try:
-        _enqueue(broker, job_id)
-    except BrokerUnavailable:
-        log.warning("risk-map job %s: not re-sent (job queue unreachable); tried again later", job_id)
-
-
-def _unrecord(jobs: RiskJobStore, job: JobRecord) -> None:
-    """Undo :meth:`RiskJobStore.submit` of a job the broker did not take: a new job (``seq`` 1) is deleted;
-    a failed job that was being queued again goes back to failed, saying why."""
-    if job.seq == 1:
-        jobs.jobs.discard(job.kind, job.job_id)
-        return
-    why = {"field": None, "reason": "the job queue (Redis) was unreachable when it was submitted again"}
-    jobs.update(job.job_id, lambda j: (
-        advance(j, JobState.FAILED, time.time(), phase="not queued: job queue unreachable", error=why)
-        if j.state is JobState.QUEUED and j.seq == job.seq else None
-    ))
-
-
 def _job_or_404(jobs: RiskJobStore, job_id: str) -> JobRecord:
     job = jobs.get(job_id)
     if job is None:
         raise ApiError(404, "riskmap_not_found", f"no risk-map job with id '{job_id}'")
-    return job
-
-
-def _revive_if_stale(jobs: RiskJobStore, broker: Any, job: JobRecord, limit: float) -> JobRecord:
-    """Re-enqueue a running job whose worker stopped beating for ``limit`` seconds
-    (``riskmap.stale_after_s``), or a queued one nobody took for that long."""
-    now = time.time()
-    if job.state is JobState.RUNNING and (job.heartbeat_unix_s or job.updated_unix_s) < now - limit:
-        new = jobs.update(
-            job.job_id,
-            lambda j: (
-                advance(j, JobState.QUEUED, now, phase="re-enqueued: worker heartbeat stale")
-                if j.state is JobState.RUNNING and (j.heartbeat_unix_s or j.updated_unix_s) < now - limit
-                else None
-            ),
-        )
-        if new is not None and new.state is JobState.QUEUED:
-            _resend(broker, job.job_id)
-            return new
-    elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit:
-        new = jobs.update(
-            job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
-        )
-        _resend(broker, job.job_id)
-        return new or job
     return job
 
 
@@ -148,22 +90,7 @@ def _resource(job: JobRecord, repo: RiskMapRepository) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------------------- submit
 def _submit(store: Store, settings: Settings, broker: Any, body: dict[str, Any], response: Response) -> Any:
-    spec = validate_request(body, settings.riskmap.limits(), data_dir=settings.resolved_datasets_dir())
-    jobs = RiskJobStore(store)
-    if spec.base_version is not None and not _repo(settings).exists(spec.base_version):
-        raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")
-    known = jobs.get(spec.key)
-    if known is None or known.state is JobState.FAILED:  # it will need a worker: is the queue there?
-        broker.check()
-    job, enqueue = jobs.submit(spec.key, spec.request, spec.label, spec.base_version)
-    if enqueue:
-        try:
-            _enqueue(broker, job.job_id)
-        except BrokerUnavailable:
-            _unrecord(jobs, job)
-            raise
-    else:
-        job = _revive_if_stale(jobs, broker, job, settings.riskmap.stale_after_s)
+    job = submit_riskmap_job(store, settings, broker, body)
     response.status_code = status.HTTP_200_OK if job.state is JobState.SUCCEEDED else status.HTTP_202_ACCEPTED
     response.headers["Location"] = f"/api/v1/riskmaps/{job.job_id}"
     return _resource(job, _repo(settings))
@@ -198,7 +125,7 @@ def get_riskmap(
     job_id: str, store: StoreDep, settings: SettingsDep, broker: BrokerDep, _: Reader
 ) -> dict[str, Any]:
     jobs = RiskJobStore(store)
-    job = _revive_if_stale(jobs, broker, _job_or_404(jobs, job_id), settings.riskmap.stale_after_s)
+    job = revive_if_stale(jobs, broker, _job_or_404(jobs, job_id), settings.riskmap.stale_after_s)
     return _resource(job, _repo(settings))
 
 
@@ -358,7 +285,7 @@ class JobStream(StreamSource):
     async def on_keepalive(self) -> None:
         j = await run_in_threadpool(self.jobs.get, self.job.job_id)
         if j is not None:
-            await run_in_threadpool(_revive_if_stale, self.jobs, self.broker, j, self.stale_after_s)
+            await run_in_threadpool(revive_if_stale, self.jobs, self.broker, j, self.stale_after_s)
 
 
 @router.websocket("/riskmaps/{job_id}")

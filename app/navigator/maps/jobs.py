@@ -9,13 +9,22 @@ repository (atomic, content-addressed) and registers the version.
 
 from __future__ import annotations
 
+import logging
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from app.navigator.jobs import ALLOWED, InvalidTransition, JobKind, JobRecord, JobState, advance
+from app.navigator.jobs import (
+    ALLOWED,
+    RISKMAP_TASK,
+    InvalidTransition,
+    JobKind,
+    JobQueue,
+    JobRecord,
+    JobState,
+    advance,
+)
 from app.navigator.maps.repository import RiskMapRepository
 from app.navigator.maps.schema import JobLimits, validate_request
 from app.navigator.runner import JobFailed, JobOutcome, Progress
@@ -34,6 +43,9 @@ __all__ = [
     "stats_summary",
     "submit_riskmap_job",
 ]
+
+
+log = logging.getLogger(__name__)
 
 
 def stats_summary(stats: dict[str, Any]) -> dict[str, Any]:
@@ -104,12 +116,14 @@ class RiskMapWork:
 
 
 # ------------------------------------------------------------------------------------- submission
-def submit_riskmap_job(store: Store, settings: Settings, enqueue: Callable[[str], None],
-                       body: dict[str, Any]) -> JobRecord:
-    """Validate a risk-map request and record its job (the id is the content hash of its inputs): a new or
-    previously failed job is handed to ``enqueue``; a stored one comes back as it is, a stale one (a queued
-    job nobody took, a running one whose worker stopped beating for ``riskmap.stale_after_s``) is
-    re-enqueued. Raises :class:`~app.navigator.maps.exceptions.InvalidJobRequest` naming the field.
+def submit_riskmap_job(store: Store, settings: Settings, queue: JobQueue, body: dict[str, Any]) -> JobRecord:
+    """Validate a risk-map request and record its job (the id is the content hash of its inputs).
+
+    A job that needs a worker (new, or failed before) is recorded only if the queue can take it
+    (:meth:`JobQueue.check` first; a publish that fails anyway undoes the record: a new job is deleted, a
+    failed one goes back to failed saying why) — never a job left ``queued`` that nobody was sent. A stored
+    job comes back as it is; a stale one is re-sent (:func:`revive_if_stale`). Raises
+    :class:`~app.navigator.maps.exceptions.InvalidJobRequest` naming the field, or what the queue raises.
     """
     from app.navigator.maps.exceptions import InvalidJobRequest
 
@@ -118,17 +132,45 @@ def submit_riskmap_job(store: Store, settings: Settings, enqueue: Callable[[str]
     repo = RiskMapRepository(settings.data_dir / "riskmaps")
     if spec.base_version is not None and not repo.exists(spec.base_version):
         raise InvalidJobRequest("base_version", f"no stored version {spec.base_version!r}")
+    known = jobs.get(spec.key)
+    if known is None or known.state is JobState.FAILED:  # it will need a worker: is the queue there?
+        queue.check()
     job, fresh = jobs.submit(spec.key, spec.request, spec.label, spec.base_version)
-    if fresh:
-        enqueue(job.job_id)
-        return job
-    return revive_if_stale(jobs, enqueue, job, settings.riskmap.stale_after_s)
+    if not fresh:
+        return revive_if_stale(jobs, queue, job, settings.riskmap.stale_after_s)
+    try:
+        queue.send_task(RISKMAP_TASK, [job.job_id])
+    except Exception:
+        _unrecord(jobs, job)
+        raise
+    return job
 
 
-def revive_if_stale(jobs: RiskJobStore, enqueue: Callable[[str], None], job: JobRecord,
-                    limit_s: float) -> JobRecord:
-    """Re-enqueue a running job whose worker stopped beating for ``limit_s`` seconds, or a queued one
-    nobody took for that long; the job after it."""
+def _unrecord(jobs: RiskJobStore, job: JobRecord) -> None:
+    """Undo :meth:`RiskJobStore.submit` of a job the queue did not take: a new job (``seq`` 1) is deleted;
+    a failed job that was being queued again goes back to failed, saying why."""
+    if job.seq == 1:
+        jobs.jobs.discard(job.kind, job.job_id)
+        return
+    why = {"field": None, "reason": "the job queue (Redis) was unreachable when it was submitted again"}
+    jobs.update(job.job_id, lambda j: (
+        advance(j, JobState.FAILED, time.time(), phase="not queued: job queue unreachable", error=why)
+        if j.state is JobState.QUEUED and j.seq == job.seq else None
+    ))
+
+
+def _resend(queue: JobQueue, job_id: str) -> None:
+    """Send again a job the queue had taken before; during an outage it stays as it is (the next look at it
+    after ``stale_after_s`` tries again, as does the broker's own redelivery)."""
+    try:
+        queue.send_task(RISKMAP_TASK, [job_id])
+    except Exception as exc:
+        log.warning("risk-map job %s not re-sent (%s): tried again later", job_id, type(exc).__name__)
+
+
+def revive_if_stale(jobs: RiskJobStore, queue: JobQueue, job: JobRecord, limit_s: float) -> JobRecord:
+    """Re-send a running job whose worker stopped beating for ``limit_s`` seconds
+    (``riskmap.stale_after_s``), or a queued one nobody took for that long; the job after it."""
     now = time.time()
     if job.state is JobState.RUNNING and (job.heartbeat_unix_s or job.updated_unix_s) < now - limit_s:
         new = jobs.update(
@@ -140,12 +182,12 @@ def revive_if_stale(jobs: RiskJobStore, enqueue: Callable[[str], None], job: Job
             ),
         )
         if new is not None and new.state is JobState.QUEUED:
-            enqueue(job.job_id)
+            _resend(queue, job.job_id)
             return new
     elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit_s:
         new = jobs.update(
             job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
         )
-        enqueue(job.job_id)
+        _resend(queue, job.job_id)
         return new or job
     return job

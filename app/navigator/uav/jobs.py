@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import json
 import logging
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from app.navigation import PlannerRegistry, PlanResult, default_registry
-from app.navigator.jobs import JobKind, JobRecord
+from app.navigator.jobs import PLAN_TASK, REPAIR_TASK, JobKind, JobQueue, JobRecord
 from app.navigator.runner import JobFailed, JobOutcome, Progress
 from app.navigator.uav.exceptions import PlanningServiceError, PlanRequestInvalid
 from app.navigator.uav.files import PlanFiles, check_id
@@ -32,12 +33,14 @@ from app.navigator.uav.service import (
 )
 from app.settings import Settings
 from app.store import Store
-from app.store.plans import PlanStore
+from app.store.plans import PlanRecord, PlanStore, RepairRecord
 
 __all__ = [
     "OFFLINE_REVISION",
     "PlanWork",
     "RepairWork",
+    "enqueue_plan",
+    "enqueue_repair",
     "mission_plan_text",
     "plan_error",
     "plan_summary",
@@ -139,6 +142,40 @@ def run_repair_job(
     }
     files.write_json(rel, public)
     return public
+
+
+# ------------------------------------------------------------------------------ submission
+def _send_or_discard(queue: JobQueue, plans: PlanStore, task: str, kind: JobKind, job_id: str) -> None:
+    """Enqueue the job just recorded; if the queue refuses it, delete the record (never a job that was not
+    enqueued) and re-raise."""
+    try:
+        queue.send_task(task, [job_id])
+    except Exception:
+        plans.jobs.discard(kind, job_id)
+        raise
+
+
+def enqueue_plan(store: Store, queue: JobQueue, request: PlanCreate, *, owner: str) -> PlanRecord:
+    """Record a checked plan request as a job and hand it to the workers: the queue is checked first and a
+    record whose publish fails is deleted again. Raises what the queue raises."""
+    queue.check()
+    plans = PlanStore(store)
+    plan_id = uuid.uuid4().hex
+    row = plans.create_plan(plan_id, request.model_dump(mode="json"), name=request.name, owner=owner)
+    _send_or_discard(queue, plans, PLAN_TASK, JobKind.PLAN, plan_id)
+    return row
+
+
+def enqueue_repair(store: Store, queue: JobQueue, plan_id: str, request: RepairCreate, base_revision: str
+                   ) -> RepairRecord:
+    """Record a checked repair of ``plan_id`` from ``base_revision`` and hand it to the workers (as
+    :func:`enqueue_plan`)."""
+    queue.check()
+    plans = PlanStore(store)
+    repair_id = uuid.uuid4().hex
+    row = plans.create_repair(repair_id, plan_id, request.model_dump(mode="json"), base_revision)
+    _send_or_discard(queue, plans, REPAIR_TASK, JobKind.REPAIR, repair_id)
+    return row
 
 
 # ------------------------------------------------------------------------------ the runner's part

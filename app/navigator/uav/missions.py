@@ -10,15 +10,15 @@ waits for one. The Coordination Manager (:mod:`app.coordinator.service`) calls i
 from __future__ import annotations
 
 import math
-import uuid
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from app.navigator.jobs import PLAN_TASK, REPAIR_TASK, JobState
+from app.navigator.jobs import JobQueue, JobState
 from app.navigator.maps.jobs import submit_riskmap_job
 from app.navigator.uav.files import PlanFiles
+from app.navigator.uav.jobs import enqueue_plan, enqueue_repair
 from app.navigator.uav.mission_items import mission_items, updated_mission, waypoints_of_dubins
 from app.navigator.uav.requests import PlanCreate, RepairCreate
 from app.settings import Settings
@@ -27,7 +27,6 @@ from app.store.plans import PlanStore
 from app.store.riskmaps import RiskJobStore
 
 __all__ = [
-    "JobQueue",
     "JobView",
     "flight_path",
     "mission_for_path",
@@ -40,12 +39,6 @@ __all__ = [
     "submit_riskmap",
     "updated_mission_for",
 ]
-
-
-class JobQueue(Protocol):
-    """Where jobs are handed to the workers (a Celery app's ``send_task``)."""
-
-    def send_task(self, name: str, args: list[Any]) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -79,16 +72,9 @@ def riskmap_body(bbox_lonlat: tuple[float, float, float, float], *, aircraft: st
 
 def submit_riskmap(store: Store, settings: Settings, queue: JobQueue, body: dict[str, Any]) -> str:
     """Submit (or find, by content) the risk-map job of ``body``; its id. Raises the Map Manager's
-    :class:`~app.navigator.maps.exceptions.InvalidJobRequest` for a request it refuses."""
-    job = submit_riskmap_job(store, settings, lambda job_id: queue.send_task(_riskmap_task(), [job_id]),
-                             body)
-    return job.job_id
-
-
-def _riskmap_task() -> str:
-    from app.navigator.jobs import RISKMAP_TASK
-
-    return RISKMAP_TASK
+    :class:`~app.navigator.maps.exceptions.InvalidJobRequest` for a request it refuses, or what the queue
+    raises (nothing is left recorded then)."""
+    return submit_riskmap_job(store, settings, queue, body).job_id
 
 
 def riskmap_job(store: Store, job_id: str) -> JobView | None:
@@ -111,11 +97,8 @@ def newer_versions(store: Store, version_id: str) -> list[str]:
 
 # ----------------------------------------------------------------------------------- the plan
 def submit_plan(store: Store, queue: JobQueue, request: PlanCreate, *, owner: str) -> str:
-    """Record and enqueue a plan job; its id."""
-    plan_id = uuid.uuid4().hex
-    PlanStore(store).create_plan(plan_id, request.model_dump(mode="json"), name=request.name, owner=owner)
-    queue.send_task(PLAN_TASK, [plan_id])
-    return plan_id
+    """Record and enqueue a plan job; its id (nothing recorded if the queue refuses it: it raises)."""
+    return enqueue_plan(store, queue, request, owner=owner).plan_id
 
 
 def plan_job(store: Store, settings: Settings, plan_id: str) -> JobView | None:
@@ -137,17 +120,13 @@ def submit_repair(store: Store, queue: JobQueue, plan_id: str, *, map_version: s
 
     Raises ``LookupError`` if the plan keeps no repair state.
     """
-    plans = PlanStore(store)
-    row = plans.get_plan(plan_id)
+    row = PlanStore(store).get_plan(plan_id)
     if row is None or row.state_revision is None:
         raise LookupError(f"plan {plan_id} keeps no repair state")
-    req = RepairCreate(map_version=map_version,
-                       position={"lat_deg": position[0], "lon_deg": position[1]},  # type: ignore[arg-type]
-                       deadline_s=deadline_s, avoid=avoid or [])  # type: ignore[arg-type]
-    repair_id = uuid.uuid4().hex
-    plans.create_repair(repair_id, plan_id, req.model_dump(mode="json"), row.state_revision)
-    queue.send_task(REPAIR_TASK, [repair_id])
-    return repair_id
+    req = RepairCreate.model_validate({"map_version": map_version,
+                                       "position": {"lat_deg": position[0], "lon_deg": position[1]},
+                                       "deadline_s": deadline_s, "avoid": avoid or []})
+    return enqueue_repair(store, queue, plan_id, req, row.state_revision).repair_id
 
 
 def repair_job(store: Store, settings: Settings, plan_id: str, repair_id: str) -> JobView | None:

@@ -164,6 +164,13 @@ BAD_BODIES = {
         ({"map_version": "v1", "start": {"lat_deg": "north", "lon_deg": 9}, "goal": LL}, "start.lat_deg"),
         ({"map_version": "v1", "start": LL, "goal": LL, "altitude_m": 0}, "altitude_m"),
     ],
+    ("POST", "/api/v1/missions"): [
+        ({"goal": LL}, "vehicle_id"),
+        ({"vehicle_id": "uav-1", "goal": {"lat_deg": 91, "lon_deg": 0}}, "goal.lat_deg"),
+        ({"vehicle_id": "uav-1", "goal": LL, "altitude_m": -5}, "altitude_m"),
+        ({"vehicle_id": "../etc", "goal": LL}, "vehicle_id"),
+        ({"vehicle_id": "uav-1", "goal": LL, "wings": 2}, "wings"),
+    ],
     ("POST", "/api/v1/plans/{plan_id}/repair"): [
         ({"map_version": "v2"}, "position"),
         ({"map_version": "v2", "position": {"lat_deg": 91, "lon_deg": 0}}, "position.lat_deg"),

@@ -14,5 +14,9 @@ def _names(union) -> set[str]:
 
 
 def test_the_command_unions_are_the_protocol_commands():
-    assert _names(fleet.UavCommandCreate) == {c.value for c in UavCommand}
+    # the mission transfers (mission_upload, mission_start ...) are the Coordination Manager's, sent when a
+    # mission of /api/v1/missions is uploaded: an operator flies a mission through that API, not by hand
+    manual = {c.value for c in UavCommand if not c.value.startswith("mission_")}
+    assert len(manual) < len(UavCommand)
+    assert _names(fleet.UavCommandCreate) == manual
     assert _names(fleet.RobotCommandCreate) == {c.value for c in RobotCommand}

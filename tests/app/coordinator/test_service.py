@@ -74,6 +74,9 @@ class InlineQueue:
     def __init__(self, store: Store, settings: Settings) -> None:
         self.store, self.settings, self.sent = store, settings, []
 
+    def check(self) -> None:
+        pass
+
     def send_task(self, name: str, args: list[Any]) -> None:
         self.sent.append((name, args))
         runner = JobRunner(JobStore(self.store))

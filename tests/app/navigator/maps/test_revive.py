@@ -1,4 +1,4 @@
-"""Stale jobs are re-enqueued by the API (the second safety net besides the broker's redelivery)."""
+"""Stale risk-map jobs are sent again (the second safety net besides the broker's redelivery)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from dataclasses import replace
 
 import pytest
 
-from app.api.routes import riskmaps as routes
-from app.navigator.maps.jobs import JobState, advance
+from app.navigator.jobs import RISKMAP_TASK
+from app.navigator.maps.jobs import JobState, advance, revive_if_stale
 from app.settings import Settings
 from app.store import Store
 from app.store.riskmaps import RiskJobStore
@@ -42,14 +42,14 @@ def test_running_job_with_a_stale_heartbeat_is_requeued_once(jobs):
         lambda j: advance(j, JobState.RUNNING, now - 10, percent=30, attempt=1, heartbeat_unix_s=now - 10),
     )
     celery = FakeCelery()
-    revived = routes._revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S)
+    revived = revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S)
     assert revived.state is JobState.QUEUED and "stale" in revived.phase
-    assert celery.sent == [(routes.TASK_NAME, ["j1"])]
+    assert celery.sent == [(RISKMAP_TASK, ["j1"])]
     # a fresh heartbeat: left alone
     jobs.update(
         "j1", lambda j: advance(j, JobState.RUNNING, time.time(), attempt=2, heartbeat_unix_s=time.time())
     )
-    assert routes._revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S).state is JobState.RUNNING
+    assert revive_if_stale(jobs, celery, jobs.get("j1"), STALE_S).state is JobState.RUNNING
     assert len(celery.sent) == 1
 
 
@@ -57,8 +57,8 @@ def test_queued_job_nobody_took_is_sent_again(jobs):
     jobs.submit("j2", {"x": 2})
     jobs.update("j2", lambda j: replace(j, updated_unix_s=time.time() - 60))
     celery = FakeCelery()
-    assert routes._revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S).state is JobState.QUEUED
-    assert celery.sent == [(routes.TASK_NAME, ["j2"])]
+    assert revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S).state is JobState.QUEUED
+    assert celery.sent == [(RISKMAP_TASK, ["j2"])]
     # just touched: not sent twice in a row
-    routes._revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S)
+    revive_if_stale(jobs, celery, jobs.get("j2"), STALE_S)
     assert len(celery.sent) == 1
