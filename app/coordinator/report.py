@@ -366,8 +366,10 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
     elos_per_h
         The ELOS, casualties per hour; default ``plan.metrics.elos_per_h``.
     riskmap
-        The risk-map resource (``GET /api/v1/riskmaps/{id}``): its ``wgs84_bounds`` place the picture
-        (default: the operational area's box), its population source and date go to the assumptions.
+        The stored risk map's ``meta.json`` (or its resource ``GET /api/v1/riskmaps/{id}``): its
+        ``stats.wgs84_bounds`` (or ``wgs84_bounds``) place the picture (default: the operational area's box);
+        ``layer_sources`` (population and the other layers), ``label`` and ``created_unix_s`` go to the
+        assumptions.
 
     >>> "<html" in render_report({"id": "m"}, [], riskmap_png_url=None, aircraft=None, elos_per_h=None)
     True
@@ -382,7 +384,7 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
     altitude = timetable.get("altitude_m", request.get("altitude_m"))
     area = mission.get("operational_area") or {}
     rm = riskmap or {}
-    bounds = rm.get("wgs84_bounds")
+    bounds = rm.get("wgs84_bounds") or (rm.get("stats") or {}).get("wgs84_bounds")
     total_ec, shares = expected_casualties_flown(mission)
     max_r = _num(metrics.get("max_risk_per_h"))
     compliant = metrics.get("elos_compliant")
@@ -466,9 +468,11 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
                  "<thead><tr><th>#</th><th>time</th><th>severity</th><th>event</th><th>message</th></tr></thead>"
                  f"<tbody>{''.join(rows)}</tbody></table></div></section>")
 
-    sources = ((rm.get("request") or {}).get("sources") or {})
-    pop = sources.get("population")
-    pop_text = "–" if not pop else (pop.get("kind") if isinstance(pop, Mapping) else pop)
+    layer_sources = rm.get("layer_sources") or {}
+    pop = layer_sources.get("population_density_ppl_per_m2") or ((rm.get("request") or {}).get("sources")
+                                                                 or {}).get("population")
+    pop_text = "–" if not pop else _plain(pop)
+    other = [f"{k}: {v}" for k, v in layer_sources.items() if k != "population_density_ppl_per_m2"]
     parts.append("<section class=\"wide\"><h2>Assumptions</h2>" + _dl([
         ("risk model", "probabilistic risk-based map (thesis Ch. 3): for each cell, the casualty rate "
                        "if a failure occurs there, over four descent events (ballistic, uncontrolled glide, "
@@ -476,6 +480,7 @@ def render_report(mission: dict[str, Any], events: list[dict[str, Any]], *, risk
                        "uncertainties, sheltering and wind"),
         ("altitude", f"{_fixed(altitude)} m above the take-off point, constant along the path"),
         ("population source", pop_text),
+        ("other layers", "; ".join(other) or "–"),
         ("risk map", f"{mission.get('map_version') or '–'}"
                      + (f" ({rm.get('label')})" if rm.get("label") else "")),
         ("risk map computed", _when(rm.get("updated_unix_s") or rm.get("created_unix_s"))),

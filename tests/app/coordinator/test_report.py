@@ -93,8 +93,11 @@ def parse(html: str) -> Tree:
 def render(mission: dict, **kw) -> str:
     args = {"riskmap_png_url": "data:image/png;base64,iVBORw0KGgo=",
             "aircraft": {"name": "DJI Mavic", "mass_kg": 0.734},
-            "elos_per_h": 1e-6, "riskmap": {"wgs84_bounds": [24.9400, 60.1680, 24.9470, 60.1720],
-                                            "request": {"sources": {"population": {"kind": "uniform"}}}}}
+            "elos_per_h": 1e-6, "riskmap": {  # a stored map's meta.json
+                "stats": {"wgs84_bounds": [24.9400, 60.1680, 24.9470, 60.1720]}, "label": "test map",
+                "created_unix_s": 1.0e9 - 3600,
+                "layer_sources": {"population_density_ppl_per_m2": "uniform 0.0005 /m2",
+                                  "sheltering": "uniform 2"}}}
     args.update(kw)
     return render_report(mission, EVENTS, **args)
 
@@ -113,7 +116,8 @@ def test_the_page_shows_the_numbers_of_the_input(mission):
     text = " ".join(parse(render(mission)).text)
     for s in ("m-42", "medical", "70", "mavic", "DJI Mavic", "0.734", "40.0 m", "250.0 m", "25.0 s",
               "1.5e-09", "3.25e-07 /h", "8.5e-07 /h", "1e-06 /h", "yes: max risk below the ELOS",
-              "0.112 km²", "50.0 m", "uniform", "rm-1", "mission.off_schedule", "riskastar"):
+              "0.112 km²", "50.0 m", "uniform 0.0005 /m2", "sheltering: uniform 2", "rm-1 (test map)",
+              "2001-09-09 00:46:40 UTC", "mission.off_schedule", "riskastar"):
         assert s in text, s
     total, shares = expected_casualties_flown(mission)
     assert f"{total:.3g}" in text and shares[1] == 1.5e-9
