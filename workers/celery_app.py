@@ -133,16 +133,27 @@ def create_celery(settings: Settings) -> CloudNavCelery:
     return celery
 
 
+def _warm_up() -> None:
+    """Compile the planners' kernels in each new worker process, before its first job."""
+    from app.navigator.uav.jobs import warm_up_planners
+
+    try:
+        log.info("planners warmed up in %.2f s", warm_up_planners())
+    except Exception:  # a failed warm-up only costs the first job its compile time
+        log.exception("planner warm-up failed")
+
+
 def worker_app(settings: Settings | None = None) -> CloudNavCelery:
     """The app of a worker process: ``settings`` (default: from the environment, now) and the task modules."""
     import os
 
-    from celery.signals import worker_process_shutdown
+    from celery.signals import worker_process_init, worker_process_shutdown
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before the task modules import numpy
     celery = create_celery(settings if settings is not None else Settings())
     resources = celery.resources = WorkerResources(celery.settings)
     worker_process_shutdown.connect(lambda **_: resources.close(), weak=False)
+    worker_process_init.connect(lambda **_: _warm_up(), weak=False)
     celery.set_default()
     return celery
 

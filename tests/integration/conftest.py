@@ -172,8 +172,10 @@ class System:
         self.procs["worker"] = proc
         return proc
 
-    def start_uav(self, vid: str, system_id: int, *agent_args: str, speedup: float = 1.0) -> None:
+    def start_uav(self, vid: str, system_id: int, *agent_args: str, speedup: float = 1.0,
+                  home: tuple[float, float] | None = None) -> None:
         port = free_port()
+        lat, lon = home if home is not None else (60.1690, 24.9410 + 0.0005 * system_id)
         self.start(
             f"sim-{vid}",
             "sim",
@@ -187,7 +189,7 @@ class System:
             "--speedup",
             str(speedup),
             "--home",
-            f"60.1690,{24.9410 + 0.0005 * system_id},15",
+            f"{lat},{lon},15",
         )
         self.start(
             f"agent-{vid}",

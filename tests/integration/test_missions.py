@@ -199,12 +199,15 @@ def crowd_census(bbox: list[float], path: list[list[float]], cell_m: float = 50.
 
 def test_chapter_5_flight_replanned_in_flight_after_a_population_update(system):
     """Thesis Ch. 5: the EVO at 50 m over a real city map (central Helsinki, OSM buildings), riskRRT^X
-    offline; in flight the population layer is updated so the remaining path crosses a crowd; the plan is repaired
-    online from the reported position, the updated mission is uploaded and flown, and the drone lands at
-    the goal."""
-    goal = {"lat_deg": 60.1758, "lon_deg": 24.9478}
+    offline; in flight the population layer is updated so the remaining path crosses a crowd; the plan is
+    repaired online from the reported position, the updated mission is uploaded and flown, and the drone
+    lands at the goal."""
+    # take-off and landing sites where the EVO's risk at 50 m is below the ELOS (the planner refuses others)
+    system.start_uav("uav-ch5", 7, speedup=3.0, home=(60.17119, 24.93574))
+    system.wait_connected("uav", "uav-ch5")
+    goal = {"lat_deg": 60.17837, "lon_deg": 24.95195}
     r = system.http.post("/api/v1/missions", json={
-        "vehicle_id": "uav-1", "goal": goal, "altitude_m": 50.0, "mission_type": "delivery",
+        "vehicle_id": "uav-ch5", "goal": goal, "altitude_m": 50.0, "mission_type": "delivery",
         "aircraft": "evo", "planner": "riskrrtx"})
     assert r.status_code == 202, r.text
     mid = r.json()["id"]

@@ -46,6 +46,7 @@ __all__ = [
     "plan_summary",
     "run_plan_job",
     "run_repair_job",
+    "warm_up_planners",
 ]
 
 log = logging.getLogger(__name__)
@@ -142,6 +143,33 @@ def run_repair_job(
     }
     files.write_json(rel, public)
     return public
+
+
+# ------------------------------------------------------------------------------ warm-up
+def warm_up_planners() -> float:
+    """Plan and repair a tiny problem with riskA* and riskRRT^X, so that a worker process compiles the
+    planners' kernels before its first job (a cold riskRRT^X repair spent 1.7 s compiling: an in-flight
+    re-plan must not). Returns the seconds it took."""
+    import time
+
+    import numpy as np
+
+    from app.navigation import PlanningProblem
+    from app.navigation.rrt_planners import replan_online
+
+    t0 = time.perf_counter()
+    risk = np.full((24, 24), 1e-8)
+    problem = PlanningProblem(risk, 10.0, (2, 2), (21, 21), cruise_speed_mps=10.0, elos_per_h=1e-6)
+    registry = default_registry()
+    registry.make("riskastar").plan(problem, 10.0)
+    rrt = registry.make("riskrrtx", rng=np.random.default_rng(0), n_samples=300)
+    result = rrt.plan(problem, 10.0)
+    tree = result.extras.get("tree")
+    if tree is not None:
+        risk2 = risk.copy()
+        risk2[8:16, 8:16] = -1.0
+        replan_online(tree, problem.with_risk(risk2), (2.0, 2.0))
+    return time.perf_counter() - t0
 
 
 # ------------------------------------------------------------------------------ submission
