@@ -66,6 +66,20 @@ def open_page(page, system) -> None:
     page.wait_for_selector('[data-testid="stream-state"]:has-text("live")', timeout=15_000)
 
 
+def end_and_land(system, mission_id: str, vehicle_id: str) -> None:
+    """Abort the mission (if still open) and wait until the drone is back on the ground, disarmed: the
+    session's other tests find the fleet as it was."""
+    system.http.post(f"/api/v1/missions/{mission_id}/abort")
+    wait_until(lambda: system.http.get(f"/api/v1/missions/{mission_id}").json()["state"] in
+               ("aborted", "completed", "failed"), 60, 0.5, "the mission ended")
+
+    def landed():
+        t = (system.agent("uav", vehicle_id) or {}).get("telemetry") or {}
+        return not t.get("armed") and (t.get("alt_rel_m") or 0.0) < 1.0
+
+    wait_until(landed, 120, 0.5, f"{vehicle_id} landed and disarmed")
+
+
 def drones(page) -> dict[str, list[float]]:
     return json.loads(page.locator("#map").get_attribute("data-drones") or "{}")
 
@@ -200,8 +214,11 @@ def test_mission_requested_from_the_form_is_drawn_flown_and_raised_to_emergency(
     assert "EMERGENCY" in page.locator('[data-testid="d-priority"]').inner_text()
     page.locator('#timeline li[data-name="mission.emergency"]').wait_for(timeout=10_000)
     page.click("#d-abort")
-    wait_until(lambda: system.http.get(f"/api/v1/missions/{mission_id}").json()["state"] in
-               ("aborted", "completed"), 60, 0.5, "the mission ended")
+    page.wait_for_function(
+        "() => ['aborted', 'completed']"
+        ".includes(document.querySelector('[data-testid=\"d-state\"]').dataset.state)",
+        timeout=30_000)
+    end_and_land(system, mission_id, "uav-1")
     assert not errors, errors
     only_the_server(requests, system)
 
@@ -255,8 +272,6 @@ def test_the_risk_map_of_a_mission_is_overlaid_and_toggles(system, page, shots):
     page.uncheck("#show-buildings")
     assert page.locator(".leaflet-overlay-pane svg path").count() < 50
     page.check("#show-buildings")
-    system.http.post(f"/api/v1/missions/{mission_id}/abort")
-    wait_until(lambda: system.http.get(f"/api/v1/missions/{mission_id}").json()["state"] in
-               ("aborted", "completed", "failed"), 60, 0.5, "the mission ended")
+    end_and_land(system, mission_id, "uav-2")
     assert not errors, errors
     only_the_server(requests, system)
