@@ -272,6 +272,7 @@ def cmd_sim_uav(args: argparse.Namespace) -> int:
             speedup=args.speedup,
             wind=wind,
             failure_injection=args.failure_injection,
+            max_mission_items=args.max_mission_items,
         ),
         name="uav-sim",
     )
@@ -579,6 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="wind m/s blowing FROM FROM_DEG (meteorological, clockwise from north), gusts m/s")
     su.add_argument("--failure-injection", action="store_true",
                     help="SYS_FAILURE_EN=1: accept MAV_CMD_INJECT_FAILURE (motor, battery, MAVLink link)")
+    su.add_argument("--max-mission-items", type=int, default=None, metavar="N",
+                    help="mission storage capacity: a longer upload is refused with MAV_MISSION_NO_SPACE "
+                         "(default: unlimited)")
     su.set_defaults(func=cmd_sim_uav)
 
     ne = sub.add_parser("netem", help="TCP link emulator with delay and outages")

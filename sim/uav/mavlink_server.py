@@ -19,7 +19,8 @@ What it does
   of which drive the vehicle model (MIS_TAKEOFF_ALT, RTL_RETURN_ALT, MPC_XY_CRUISE…);
 * the mission protocol: upload (MISSION_COUNT -> MISSION_REQUEST_INT* -> MISSION_ACK, with
   request retransmission and a transaction timeout), download (MISSION_REQUEST_LIST), clear,
-  set current, MISSION_CURRENT and MISSION_ITEM_REACHED, mission / fence / rally types stored;
+  set current, MISSION_CURRENT and MISSION_ITEM_REACHED, mission / fence / rally types stored; a
+  MISSION_COUNT above ``SimConfig.max_mission_items`` answered MAV_MISSION_NO_SPACE (storage full);
 * answers TIMESYNC;
 * wind (:class:`sim.uav.wind.Wind`, ``SimConfig.wind``, :meth:`MavlinkVehicleServer.set_wind`)
   drifting the vehicle (model in :mod:`sim.uav.vehicle`), reported as WIND_COV (1 Hz; the common
@@ -174,7 +175,9 @@ class SimConfig:
     is the initial SYS_FAILURE_EN (MAV_CMD_INJECT_FAILURE is DENIED unless it is 1; the Python
     :meth:`MavlinkVehicleServer.inject_failure` is not gated). ``link_loss_duration_s`` is how long
     a link loss injected over MAVLink lasts when the command's param4 does not say (simulated s);
-    ``motor_failure_descent`` the descent a MAVLink motor failure starts.
+    ``motor_failure_descent`` the descent a MAVLink motor failure starts. ``max_mission_items`` is the
+    mission storage's capacity (None: unlimited): a MISSION_COUNT above it is answered MISSION_ACK
+    ``MAV_MISSION_NO_SPACE`` and nothing is stored, as PX4 does when its dataman storage is full.
     """
 
     system_id: int = 1
@@ -193,9 +196,12 @@ class SimConfig:
     failure_injection: bool = False
     link_loss_duration_s: float = 10.0
     motor_failure_descent: vh.DescentKind = vh.DescentKind.BALLISTIC
+    max_mission_items: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "motor_failure_descent", vh.DescentKind(self.motor_failure_descent))
+        if self.max_mission_items is not None and self.max_mission_items < 0:
+            raise ValueError(f"max_mission_items must be >= 0 or None, got {self.max_mission_items}")
         if not self.link_loss_duration_s > 0:
             raise ValueError(f"link_loss_duration_s must be > 0, got {self.link_loss_duration_s}")
         if not 1 <= self.system_id <= 255:
@@ -831,6 +837,12 @@ class MavlinkVehicleServer:
         if mtype == "MISSION_COUNT":
             if mission_type not in self._missions:
                 self._mission_ack(peer, M.MAV_MISSION_UNSUPPORTED, mission_type)
+                return
+            cap = self.config.max_mission_items
+            if cap is not None and msg.count > cap:
+                self.statustext(f"Mission rejected: {msg.count} items, storage holds {cap}",
+                                M.MAV_SEVERITY_CRITICAL)
+                self._mission_ack(peer, M.MAV_MISSION_NO_SPACE, mission_type)
                 return
             if msg.count == 0:
                 self._store_mission(mission_type, ())

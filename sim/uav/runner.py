@@ -38,6 +38,7 @@ def run_uav_sim(
     params: MulticopterParams | None = None,
     wind: Wind | None = None,
     failure_injection: bool = False,
+    max_mission_items: int | None = None,
     ready: threading.Event | None = None,
     server_out: list[MavlinkVehicleServer] | None = None,
 ) -> None:
@@ -65,6 +66,9 @@ def run_uav_sim(
         Wind at start (calm by default; meteorological: ``Wind.from_deg`` is where it blows from).
     failure_injection : bool
         Initial SYS_FAILURE_EN: accept MAV_CMD_INJECT_FAILURE (PX4 denies it unless enabled).
+    max_mission_items : int, optional
+        Mission storage capacity: an upload of more items is refused with MAV_MISSION_NO_SPACE
+        (None: unlimited).
     ready : threading.Event, optional
         Set once the socket is bound.
     server_out : list, optional
@@ -77,6 +81,7 @@ def run_uav_sim(
         physics_rate_hz=physics_rate_hz, speedup=speedup,
         params=params if params is not None else MulticopterParams(),
         wind=wind if wind is not None else CALM, failure_injection=failure_injection,
+        max_mission_items=max_mission_items,
     )
     server = MavlinkVehicleServer(config)
     if server_out is not None:

@@ -98,3 +98,34 @@ def test_answers_whoever_talks_back(link: tuple[MavlinkVehicleServer, Peer]) -> 
         assert server.peer == ("127.0.0.1", other.port)
     finally:
         other.sock.close()
+
+
+def test_a_mission_above_the_storage_capacity_is_refused_no_space(
+        sim_link: Callable[..., tuple[MavlinkVehicleServer, Peer]]) -> None:
+    server, peer = sim_link(system_id=5, max_mission_items=3)
+    items = [(mav2.MAV_CMD_NAV_WAYPOINT, 45.0628 + 1e-4 * i, 7.6624, 20.0) for i in range(4)]
+    peer.mav.mission_count_send(5, 1, len(items), 0)
+    got = peer.collect(1.0, {"MISSION_REQUEST_INT", "MISSION_ACK", "STATUSTEXT"})
+    assert not [m for m in got if m.get_type() == "MISSION_REQUEST_INT"]  # no item asked for
+    acks = [m for m in got if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [mav2.MAV_MISSION_NO_SPACE]
+    assert any("storage holds 3" in m.text for m in got if m.get_type() == "STATUSTEXT")
+    assert server.mission() == ()
+    # at the capacity it is taken
+    assert peer.upload_mission(items[:3]) == mav2.MAV_MISSION_ACCEPTED
+    assert len(server.mission()) == 3
+    # an over-capacity upload leaves the stored mission as it was
+    assert peer.upload_mission(items) == mav2.MAV_MISSION_NO_SPACE
+    assert len(server.mission()) == 3
+
+
+def test_mission_capacity_is_unlimited_by_default_and_never_negative(
+        link: tuple[MavlinkVehicleServer, Peer]) -> None:
+    from sim.uav.mavlink_server import SimConfig
+
+    server, peer = link
+    assert server.config.max_mission_items is None
+    items = [(mav2.MAV_CMD_NAV_WAYPOINT, 45.0628 + 1e-5 * i, 7.6624, 20.0) for i in range(60)]
+    assert peer.upload_mission(items) == mav2.MAV_MISSION_ACCEPTED
+    with pytest.raises(ValueError, match="max_mission_items"):
+        SimConfig(max_mission_items=-1)
