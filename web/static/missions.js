@@ -39,7 +39,7 @@ function colourOf(priority, emergency) {
 // ------------------------------------------------------------------------------------------- map
 function initMap() {
   if (state.map) return;
-  state.map = L.map("map", { attributionControl: false, zoomControl: true, tap: true }).setView(HOME, 16);
+  state.map = L.map("map", { attributionControl: false, zoomControl: true }).setView(HOME, 16);
   state.map.on("click", (e) => setGoal(e.latlng.lat, e.latlng.lng));
   loadBuildings();
   $("show-buildings").addEventListener("change", (e) => {
