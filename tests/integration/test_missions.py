@@ -132,6 +132,30 @@ def test_a_mission_requested_over_http_is_flown_and_completed(system, synthetic_
     # the mission's events are on the fleet stream too
     events = system.http.get("/api/v1/events", params={"limit": 200}).json()
     assert any(e["name"] == "mission.completed" and e["data"].get("mission_id") == m["id"] for e in events)
+    _report_in_chromium(system, m["id"], done)
+
+
+def _report_in_chromium(system, mission_id: str, mission: dict) -> None:
+    """The risk report renders in a browser with the mission's figures, no script error, nothing fetched."""
+    from tests.integration.conftest import chromium
+
+    r = system.http.get(f"/api/v1/missions/{mission_id}/report")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    with chromium() as browser:
+        page = browser.new_page(viewport={"width": 390, "height": 844})
+        errors: list[str] = []
+        outside: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("request", lambda q: outside.append(q.url) if not (q.url.startswith(system.base_url)
+                                                                   or q.url.startswith("data:")) else None)
+        page.set_extra_http_headers({"Authorization": f"Bearer {TOKEN}"})
+        page.goto(f"{system.base_url}/api/v1/missions/{mission_id}/report", wait_until="load")
+        text = page.inner_text("body")
+        assert mission_id in text and mission["vehicle_id"] in text
+        length = mission["plan"]["metrics"]["length_m"]
+        assert f"{length:.0f}" in text.replace(",", "")
+        assert page.locator("svg").count() >= 2  # the map and the risk profile
+        assert not errors and not outside, (errors, outside)
 
 
 def test_every_refusal_of_the_mission_api_says_why(system, synthetic_map):

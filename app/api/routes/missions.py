@@ -27,10 +27,11 @@ from fastapi import (
     status,
 )
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import HTMLResponse
 
 from app.api.audit import audited
 from app.api.auth import Principal, Role
-from app.api.deps import WS_NOT_FOUND, Broker, Commander, Reader, StoreDep, StreamReader, require
+from app.api.deps import WS_NOT_FOUND, Broker, Commander, Reader, SettingsDep, StoreDep, StreamReader, require
 from app.api.errors import error_responses
 from app.api.schemas import (
     MissionCreate,
@@ -164,6 +165,47 @@ def mission_intent(mission_id: str, manager: Manager, _: Reader) -> dict[str, An
     state = "deviating" if m.data.get("off_schedule") else ("emergency" if m.emergency else m.state)
     return intent_document(m.mission_id, priority=m.priority, state=state, volumes=volumes,
                            version=int(m.data.get("revision", 0)) + 1)
+
+
+_HTML = {200: {"description": "An HTML page", "content": {"text/html": {"schema": {"type": "string"}}}}}
+
+
+@router.get("/missions/{mission_id}/report", response_class=HTMLResponse,
+            responses={**_HTML, **error_responses(401, 404, 422)},
+            summary="The mission's risk report (HTML): map, planned and flown paths, risk profile against "
+                    "the ELOS, expected casualties, aircraft and assumptions (thesis §3.5)")
+def mission_report(mission_id: str, manager: Manager, settings: SettingsDep, _: Reader) -> HTMLResponse:
+    import dataclasses
+    import json
+
+    from app.coordinator.report import render_report, riskmap_data_url
+    from app.navigator.maps.repository import RiskMapRepository
+    from app.riskmap.aircraft import get_aircraft
+
+    m = manager.get(mission_id)
+    public = mission_public(m, manager.missions.track(m.mission_id))
+    public["plans"] = [p for p in (m.data.get("plans") or []) if p]
+    events = [e.public(m.mission_id) for e in manager.missions.events(m.mission_id)]
+    aircraft = None
+    if m.data.get("aircraft"):
+        try:
+            aircraft = dataclasses.asdict(get_aircraft(str(m.data["aircraft"])))
+        except Exception:
+            aircraft = {"id": m.data["aircraft"]}
+    png_url, meta, elos = None, None, None
+    version = m.data.get("map_version")
+    repo = RiskMapRepository(settings.data_dir / "riskmaps")
+    if version and repo.exists(str(version)):
+        folder = repo.path(str(version))
+        if (folder / "meta.json").exists():
+            meta = json.loads((folder / "meta.json").read_text(encoding="utf-8"))
+            elos = (meta.get("stats") or {}).get("elos_per_h") or meta.get("elos_per_h")
+        if (folder / "preview.png").exists():
+            rows, cols = repo.load(str(version)).total_per_h.shape
+            png_url = riskmap_data_url((folder / "preview.png").read_bytes(), rows, cols)
+    html = render_report(public, events, riskmap_png_url=png_url, aircraft=aircraft, elos_per_h=elos,
+                         riskmap=meta)
+    return HTMLResponse(html)
 
 
 def _action(name: str, fn: Callable[[CoordinationManager, str, str], MissionRecord]) -> Callable[..., Any]:
