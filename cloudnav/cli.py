@@ -22,7 +22,7 @@ from pathlib import Path
 
 from cloudnav.demo_robots import OFFICE_ERRANDS  # the demo robots' start poses and errands
 
-DEMO_HOME = (60.16885, 24.94100, 15.0)  # central Helsinki (Esplanadi), WGS84 + metres AMSL
+DEMO_HOME = (60.17300, 24.94100, 15.0)  # central Helsinki (Kamppi-Töölö), WGS84 + metres AMSL
 DEMO_ROBOT_ANCHOR = (60.16920, 24.94030)
 
 
@@ -460,12 +460,17 @@ def cmd_up(args: argparse.Namespace) -> int:
                         env,
                     )
                 )
+            if args.uavs:
+                from cloudnav.demo_missions import start_missions_in_background
+
+                start_missions_in_background(base_url, token, [f"uav-{i + 1}" for i in range(args.uavs)])
             if args.robots:
                 from cloudnav.demo_robots import start_errands_in_background
 
                 start_errands_in_background(base_url, token, [f"robot-{j + 1}" for j in range(args.robots)])
         print(
             f"\nCloudNav is up.\n  dashboard: {base_url}/dashboard/#token={token}\n"
+            f"  missions:  {base_url}/missions/#token={token}  (the drones fly demo missions)\n"
             f"  API docs:  {base_url}/docs\n"
             f"  operator token: {token}\n  logs: {data_dir / 'logs'}\nPress Ctrl-C to stop.",
             flush=True,
