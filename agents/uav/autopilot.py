@@ -59,6 +59,7 @@ __all__ = [
     "heartbeat_is_from_autopilot",
     "mode_name_from_heartbeat",
     "px4_custom_mode",
+    "serial_device",
 ]
 
 _log = logging.getLogger(__name__)
@@ -97,6 +98,19 @@ def px4_custom_mode(main_mode: int, sub_mode: int = 0) -> int:
     65536
     """
     return (int(main_mode) & 0xFF) << 16 | (int(sub_mode) & 0xFF) << 24
+
+
+def serial_device(url: str) -> tuple[str, int]:
+    """``(device, baud)`` of a pymavlink connection string: a serial port may carry its baud rate after a
+    comma, as MAVProxy's ``--master`` does (``/dev/ttyUSB0,57600``); anything else keeps 115200.
+
+    >>> serial_device("/dev/ttyUSB0,57600"), serial_device("udpin:0.0.0.0:14540")
+    (('/dev/ttyUSB0', 57600), ('udpin:0.0.0.0:14540', 115200))
+    """
+    head, sep, tail = url.rpartition(",")
+    if sep and ":" not in head and tail.isdigit():
+        return head, int(tail)
+    return url, 115200
 
 
 def heartbeat_is_from_autopilot(msg: Any) -> bool:
@@ -267,8 +281,9 @@ class Autopilot:
         """
         if self._thread is not None:
             return
+        device, baud = serial_device(self.url)
         conn = mavutil.mavlink_connection(
-            self.url, source_system=self.source_system, source_component=self.source_component
+            device, baud=baud, source_system=self.source_system, source_component=self.source_component
         )
         # Speak MAVLink 2 from the first byte, without touching pymavlink's process-wide dialect.
         conn.mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
