@@ -116,7 +116,7 @@ def test_results_geotiff_stats_preview(system, small_job):
 
         assert CRS.from_wkt(ds.crs.to_wkt()).equals(g.local_crs)
         # the raster centre is the map's WGS84 anchor
-        cx, cy = ds.transform * (ds.width / 2, ds.height / 2)
+        cx, cy = ds.transform @ (ds.width / 2, ds.height / 2)
         lon, lat = Transformer.from_crs(ds.crs.to_wkt(), "EPSG:4326", always_xy=True).transform(cx, cy)
         assert (lat, lon) == pytest.approx((g.anchor_lat_deg, g.anchor_lon_deg), abs=1e-9)
         total = ds.read(1)

@@ -170,7 +170,7 @@ def mission_intent(mission_id: str, manager: Manager, _: Reader) -> dict[str, An
 _HTML = {200: {"description": "An HTML page", "content": {"text/html": {"schema": {"type": "string"}}}}}
 
 
-@router.get("/missions/{mission_id}/report", response_class=HTMLResponse,
+@router.get("/missions/{mission_id}/report", response_class=Response,
             responses={**_HTML, **error_responses(401, 404, 422)},
             summary="The mission's risk report (HTML): map, planned and flown paths, risk profile against "
                     "the ELOS, expected casualties, aircraft and assumptions (thesis §3.5)")

@@ -162,4 +162,5 @@ def test_agent_publishes_scan_and_control_and_follows_a_path(router, datasets: P
             proc.wait()
         for s in subs:
             s.undeclare()
+        log.close()
     assert proc.returncode is not None

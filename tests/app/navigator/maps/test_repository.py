@@ -73,7 +73,8 @@ def test_files_open_with_independent_readers(tmp_path):
     allowed = s.total_per_h >= 0
     assert stats["bands"]["total"]["max"] == pytest.approx(s.total_per_h[allowed].max())
     assert stats["forbidden_share"] == pytest.approx(3 / G.rows / G.cols)
-    assert Image.open(d / "preview.png").size[1] >= 256
+    with Image.open(d / "preview.png") as img:
+        assert img.size[1] >= 256
 
 
 def test_differential_band_and_files_from(tmp_path):

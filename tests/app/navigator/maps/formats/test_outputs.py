@@ -64,10 +64,10 @@ def test_geotiff_rejects_wrong_shape(tmp_path: Path) -> None:
 def test_png_preview_size_colours_and_elos(tmp_path: Path) -> None:
     risk = _risk()["total"]
     size = write_png_preview(tmp_path / "risk.png", risk, scale=4)
-    img = Image.open(tmp_path / "risk.png")
-    assert img.format == "PNG" and img.mode == "RGB"
-    assert img.size == size == (G.cols * 4 + 110, max(G.rows * 4, 256))
-    a = np.asarray(img)
+    with Image.open(tmp_path / "risk.png") as img:
+        assert img.format == "PNG" and img.mode == "RGB"
+        assert img.size == size == (G.cols * 4 + 110, max(G.rows * 4, 256))
+        a = np.asarray(img)
     assert (a[3 * 4 + 1, 10 * 4 + 1] == 0).all()  # forbidden cell is black
     # cell colours increase monotonically in the colour bar's "green+red" for a rising risk
     ramp = np.logspace(-10, -4, 61)[None, :]
@@ -138,4 +138,5 @@ def test_map_bundle_versions_and_differential(tmp_path: Path) -> None:
     assert st["version_id"] == b2.version_id and set(st["bands"]) == set(risk)
     with rasterio.open(b2.risk_geotiff) as ds:
         assert ds.tags()["version_id"] == b2.version_id and ds.count == 5
-    assert Image.open(b2.preview_png).size == (G.cols * 6 + 110, G.rows * 6)  # scale ceil(256/45)
+    with Image.open(b2.preview_png) as img:
+        assert img.size == (G.cols * 6 + 110, G.rows * 6)  # scale ceil(256/45)
