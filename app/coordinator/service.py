@@ -15,6 +15,7 @@ time-outs of the settings, in the tick's own thread.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import threading
@@ -848,12 +849,31 @@ class CoordinationManager:
 
 
 # ---------------------------------------------------------------------------------------- helpers
+_TIMETABLES = threading.local()
+#: timetables kept per thread (each builds its own local frame: pyproj transformers are not thread-safe)
+TIMETABLE_CACHE = 2048
+
+
 def timetable_of(d: dict[str, Any]) -> Timetable:
-    """The :class:`Timetable` of a mission's ``data`` (its plan in force and departure)."""
+    """The :class:`Timetable` of a mission's ``data`` (its plan in force and departure), kept per thread:
+    building one (its local frame's projection) costs ~10 ms, and an active mission's is the same at every
+    tick until it is re-planned."""
     tt = d["timetable"]
-    return Timetable.from_path([_latlon(p) for p in tt["path"]], altitude_m=float(tt["altitude_m"]),
-                               cruise_speed_mps=float(tt["cruise_speed_mps"]),
-                               departure_unix_s=float(tt["departure_unix_s"]))
+    key = (tuple(_latlon(p) for p in tt["path"]), float(tt["altitude_m"]), float(tt["cruise_speed_mps"]),
+           float(tt["departure_unix_s"]))
+    cache: collections.OrderedDict[Any, Timetable] | None = getattr(_TIMETABLES, "cache", None)
+    if cache is None:
+        cache = _TIMETABLES.cache = collections.OrderedDict()
+    hit = cache.get(key)
+    if hit is not None:
+        cache.move_to_end(key)
+        return hit
+    out = Timetable.from_path(list(key[0]), altitude_m=key[1], cruise_speed_mps=key[2],
+                              departure_unix_s=key[3])
+    cache[key] = out
+    if len(cache) > TIMETABLE_CACHE:
+        cache.popitem(last=False)
+    return out
 
 
 def _distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
