@@ -60,6 +60,10 @@ S = MissionState
 LOST_FAIL_S = 120.0
 #: a landing this close to the goal completes the mission (farther: failed, landed elsewhere)
 GOAL_TOLERANCE_M = 30.0
+#: a vehicle off its plan is back on it only within this share of the tolerances (no flapping)
+BACK_FRACTION = 0.7
+#: the missions sharing an area are told of a vehicle off its plan at most this often (s)
+NOTIFY_MIN_INTERVAL_S = 30.0
 #: a lower-priority departure is pushed back in steps of this while it would conflict (s)
 YIELD_STEP_S = 10.0
 #: non-terminal states in which the vehicle may be airborne under the mission
@@ -165,6 +169,8 @@ class CoordinationManager:
         self.leases = Leases(redis, owner or f"coordinator-{uuid.uuid4().hex[:12]}", self.cfg.lease_s)
         self.tolerances = Tolerances(along_track_m=self.cfg.along_track_m,
                                      cross_track_m=self.cfg.cross_track_m)
+        self.back_tolerances = Tolerances(along_track_m=BACK_FRACTION * self.cfg.along_track_m,
+                                          cross_track_m=BACK_FRACTION * self.cfg.cross_track_m)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mission-tick")
         self._running: set[str] = set()
         self._lock = threading.Lock()
@@ -259,7 +265,6 @@ class CoordinationManager:
         rec2 = self.missions.create(rec2, [requested, planning])
         for e in self.missions.events(mission_id):
             self._announce(rec2, e)
-        self._notify_sharing(rec2, f"a {req.mission_type} mission (priority {priority}) was requested")
         return rec2
 
     def abort(self, mission_id: str, actor: str) -> MissionRecord:
@@ -294,6 +299,10 @@ class CoordinationManager:
                              priority=EMERGENCY_DECLARED_PRIORITY, previous_priority=old)]
 
         rec = self._change(mission_id, raise_priority, refuse_terminal=True)
+        if rec.state in (S.PLANNED.value, S.PLANNING.value) and rec.data.get("departure_unix_s"):
+            # it may have been waiting for others: now nobody outranks it, so it plans (and leaves) anew
+            self._change(mission_id, lambda r: (r.with_data(replan_requested="emergency declared",
+                                                            not_before_unix_s=None), []))
         self._notify_sharing(rec, f"{rec.vehicle_id} declared an emergency")
         return rec
 
@@ -518,11 +527,21 @@ class CoordinationManager:
                     map_version=job.job_id)]))
             return None
         if "plan_id" not in d:
+            pending = self._higher(m, planned_only=False, unplanned_only=True)
+            if pending:  # plan after the missions that outrank it: their trajectories are what it avoids
+                if d.get("waiting_for") != pending[0].mission_id:
+                    o = pending[0]
+                    self._change(m.mission_id, lambda r: (r.with_data(waiting_for=o.mission_id), [
+                        _ev("mission.waiting", f"waits for mission {o.mission_id[:8]} ({o.vehicle_id}, "
+                            f"priority {o.priority}) to be planned first", by_mission=o.mission_id)]))
+                return None
             return self._submit_plan(m)
         job = nav.plan_job(self.store, self.settings, d["plan_id"])
         if job is None:
             return self._fail(m, "the plan job was lost")
         if not job.done:
+            nav.revive_plan_if_stale(self.store, self.queue, d["plan_id"],
+                                     self.settings.riskmap.stale_after_s)
             return None
         res = job.result or {}
         if job.state == "failed" or not res.get("ok"):
@@ -542,13 +561,17 @@ class CoordinationManager:
         return None
 
     # ------------------------------------------------------------------ deconfliction (§2.2)
-    def _higher(self, m: MissionRecord) -> list[MissionRecord]:
+    def _higher(self, m: MissionRecord, *, planned_only: bool = True, unplanned_only: bool = False
+                ) -> list[MissionRecord]:
         """Open missions that outrank ``m`` (priority, then the earlier request) in an area overlapping
-        its own, with a timetable."""
+        its own: with a timetable (default), or (``unplanned_only``) those still without one."""
         area = _area_of(m)
         out = []
         for o in self.list(1000, active_only=True):
-            if o.mission_id == m.mission_id or not o.data.get("timetable") or area is None:
+            has_tt = bool(o.data.get("timetable"))
+            if o.mission_id == m.mission_id or area is None:
+                continue
+            if (planned_only and not has_tt) or (unplanned_only and has_tt):
                 continue
             if (o.priority, -o.created_unix_s) <= (m.priority, -m.created_unix_s):
                 continue
@@ -645,7 +668,9 @@ class CoordinationManager:
                              f"{_sci(metrics.get('mean_risk_per_h'))} /h, {len(items)} mission items",
                              state=S.PLANNED.value, metrics=metrics)]
 
-        self._change(m.mission_id, planned)
+        rec = self._change(m.mission_id, planned)
+        if rec.state == S.PLANNED.value:  # a new trajectory in the area: the lower missions plan again
+            self._notify_sharing(rec, f"{rec.vehicle_id} planned its trajectory (priority {rec.priority})")
 
     def _conflict_free_departure(self, m: MissionRecord, tt: dict[str, Any]) -> float:
         """The planned path's departure, pushed back until its timetable keeps the separation from every
@@ -741,17 +766,20 @@ class CoordinationManager:
             changes["deviation"] = {"along_track_m": dev.along_track_m, "cross_track_m": dev.cross_track_m,
                                     "progress_m": dev.progress_m, "t_unix_s": now}
             why = off_schedule(dev, self.tolerances)
+            back = off_schedule(dev, self.back_tolerances) is None  # hysteresis: back well inside
             if why and not d.get("off_schedule"):
                 changes["off_schedule"] = why
                 events.append(_ev("mission.off_schedule", f"{m.vehicle_id} {why}", "warning",
                                   along_track_m=dev.along_track_m, cross_track_m=dev.cross_track_m))
-            elif not why and d.get("off_schedule"):
+            elif back and d.get("off_schedule"):
                 events.append(_ev("mission.on_schedule", f"{m.vehicle_id} is back on its plan and timetable"))
                 changes["off_schedule"] = None
         landed = bool(d.get("airborne")) and not airborne and bool(t.get("landed", False))
         if changes or events:
             self._change(m.mission_id, lambda r: (r.with_data(**changes), events))
-        if events and any(e.name == "mission.off_schedule" for e in events):
+        if (any(e.name == "mission.off_schedule" for e in events)
+                and now - float(d.get("notified_unix_s") or 0.0) >= NOTIFY_MIN_INTERVAL_S):
+            self._change(m.mission_id, lambda r: (r.with_data(notified_unix_s=now), []))
             self._notify_sharing(self.get(m.mission_id), f"{m.vehicle_id} left its plan or timetable")
         if landed:
             off_m = _distance_m((float(lat), float(lon)), _latlon(d["goal"]))
@@ -759,7 +787,9 @@ class CoordinationManager:
                 self._change(m.mission_id,
                              lambda r: _to(r, S.COMPLETED) if r.state == S.ACTIVE.value else None)
             else:
-                self._fail(m, f"{m.vehicle_id} landed {off_m:.0f} m from the goal")
+                by = t.get("contingency")
+                self._fail(m, f"{m.vehicle_id} landed {off_m:.0f} m from the goal"
+                           + (f" by its on-board contingency '{by}' (cloud lost)" if by else ""))
             return None
         if airborne:
             self._replan_in_flight(self.get(m.mission_id), (float(lat), float(lon)))

@@ -26,9 +26,12 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Mapping
+import logging
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "ALLOWED",
@@ -49,6 +52,7 @@ __all__ = [
     "announce",
     "job_channel",
     "plan_progress",
+    "revive_stale",
 ]
 
 
@@ -311,3 +315,33 @@ class RedisJobPublisher:
 
     def publish(self, channel: str, payload: Mapping[str, Any]) -> None:
         self.client.publish(channel, json.dumps(payload, separators=(",", ":"), allow_nan=False))
+
+
+def revive_stale(update: Callable[[Callable[[JobRecord], JobRecord | None]], JobRecord | None],
+                 queue: JobQueue, task: str, job: JobRecord, limit_s: float, now: float) -> JobRecord:
+    """Send again a running job whose worker stopped beating for ``limit_s`` seconds (back to queued, the
+    next attempt), or a queued one nobody took for that long; the job after it. ``update`` applies a change
+    to this job in one transaction (the store's). A send that fails leaves the job as it is: the next look
+    at it tries again, as does the broker's own redelivery."""
+
+    def send() -> None:
+        try:
+            queue.send_task(task, [job.job_id])
+        except Exception as exc:
+            _log.warning("%s job %s not re-sent (%s): tried again later", job.kind.value, job.job_id,
+                         type(exc).__name__)
+
+    def stale(j: JobRecord) -> bool:
+        return (j.heartbeat_unix_s or j.updated_unix_s) < now - limit_s
+
+    if job.state is JobState.RUNNING and stale(job):
+        new = update(lambda j: advance(j, JobState.QUEUED, now, phase="re-enqueued: worker heartbeat stale")
+                     if j.state is JobState.RUNNING and stale(j) else None)
+        if new is not None and new.state is JobState.QUEUED:
+            send()
+            return new
+    elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit_s:
+        new = update(lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None)
+        send()
+        return new or job
+    return job

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from app.navigator.jobs import (
     JobRecord,
     JobState,
     advance,
+    revive_stale,
 )
 from app.navigator.maps.repository import RiskMapRepository
 from app.navigator.maps.schema import JobLimits, validate_request
@@ -159,35 +160,7 @@ def _unrecord(jobs: RiskJobStore, job: JobRecord) -> None:
     ))
 
 
-def _resend(queue: JobQueue, job_id: str) -> None:
-    """Send again a job the queue had taken before; during an outage it stays as it is (the next look at it
-    after ``stale_after_s`` tries again, as does the broker's own redelivery)."""
-    try:
-        queue.send_task(RISKMAP_TASK, [job_id])
-    except Exception as exc:
-        log.warning("risk-map job %s not re-sent (%s): tried again later", job_id, type(exc).__name__)
-
-
 def revive_if_stale(jobs: RiskJobStore, queue: JobQueue, job: JobRecord, limit_s: float) -> JobRecord:
-    """Re-send a running job whose worker stopped beating for ``limit_s`` seconds
-    (``riskmap.stale_after_s``), or a queued one nobody took for that long; the job after it."""
-    now = time.time()
-    if job.state is JobState.RUNNING and (job.heartbeat_unix_s or job.updated_unix_s) < now - limit_s:
-        new = jobs.update(
-            job.job_id,
-            lambda j: (
-                advance(j, JobState.QUEUED, now, phase="re-enqueued: worker heartbeat stale")
-                if j.state is JobState.RUNNING and (j.heartbeat_unix_s or j.updated_unix_s) < now - limit_s
-                else None
-            ),
-        )
-        if new is not None and new.state is JobState.QUEUED:
-            _resend(queue, job.job_id)
-            return new
-    elif job.state is JobState.QUEUED and job.updated_unix_s < now - limit_s:
-        new = jobs.update(
-            job.job_id, lambda j: replace(j, updated_unix_s=now) if j.state is JobState.QUEUED else None
-        )
-        _resend(queue, job.job_id)
-        return new or job
-    return job
+    """Re-send a stale risk-map job (:func:`app.navigator.jobs.revive_stale`, ``riskmap.stale_after_s``)."""
+    return revive_stale(lambda change: jobs.update(job.job_id, change), queue, RISKMAP_TASK, job, limit_s,
+                        time.time())

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.navigator.jobs import JobQueue, JobState
+from app.navigator.jobs import PLAN_TASK, JobKind, JobQueue, JobState, revive_stale
 from app.navigator.maps.jobs import submit_riskmap_job
 from app.navigator.uav.files import PlanFiles
 from app.navigator.uav.jobs import enqueue_plan, enqueue_repair
@@ -32,6 +32,7 @@ __all__ = [
     "mission_for_path",
     "plan_job",
     "repair_job",
+    "revive_plan_if_stale",
     "riskmap_body",
     "riskmap_job",
     "submit_plan",
@@ -99,6 +100,20 @@ def newer_versions(store: Store, version_id: str) -> list[str]:
 def submit_plan(store: Store, queue: JobQueue, request: PlanCreate, *, owner: str) -> str:
     """Record and enqueue a plan job; its id (nothing recorded if the queue refuses it: it raises)."""
     return enqueue_plan(store, queue, request, owner=owner).plan_id
+
+
+def revive_plan_if_stale(store: Store, queue: JobQueue, plan_id: str, limit_s: float) -> None:
+    """Send a mission's plan job again if its worker stopped beating (killed) or nobody took it for
+    ``limit_s`` seconds: the plan job is idempotent (same seed, result written last)."""
+    import time
+
+    from app.store.jobs import JobStore
+
+    jobs = JobStore(store)
+    job = jobs.get(JobKind.PLAN, plan_id)
+    if job is not None:
+        revive_stale(lambda change: jobs.update(JobKind.PLAN, plan_id, change), queue, PLAN_TASK, job,
+                     limit_s, time.time())
 
 
 def plan_job(store: Store, settings: Settings, plan_id: str) -> JobView | None:
@@ -175,7 +190,8 @@ def flight_path(result: dict[str, Any], *, max_error_m: float = 2.0) -> tuple[li
             dubins = pts
         else:
             raw = pts
-    if dubins and (result.get("dubins") or {}).get("clear") and len(dubins) >= 2:
+    if dubins and (result.get("dubins") or {}).get("clear") and len(dubins) >= 2 \
+            and _polyline_m(dubins) <= DUBINS_MAX_STRETCH * max(_polyline_m(raw), 1.0):
         arr = np.asarray(dubins, dtype=np.float64)
         xy, inv = _local(arr)
         poses = np.column_stack([xy, np.zeros(len(xy))])
@@ -183,6 +199,18 @@ def flight_path(result: dict[str, Any], *, max_error_m: float = 2.0) -> tuple[li
         path[0], path[-1] = raw[0] if raw else path[0], raw[-1] if raw else path[-1]
         return [(float(a), float(b)) for a, b in path], "dubins"
     return raw, "waypoints"
+
+
+#: the smoothed path is flown only if it is at most this much longer than the planner's (else it loops:
+#: a turn radius too large for a jagged grid path makes circles)
+DUBINS_MAX_STRETCH = 1.2
+
+
+def _polyline_m(path: list[tuple[float, float]]) -> float:
+    if len(path) < 2:
+        return 0.0
+    xy, _ = _local(np.asarray(path, dtype=np.float64))
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
 
 
 def mission_for_path(path: list[tuple[float, float]], *, altitude_m: float,

@@ -291,7 +291,28 @@ def test_a_new_higher_priority_mission_makes_a_planned_lower_one_plan_again(worl
     fleet.views["uav-2"] = View(telemetry={"lat_deg": start2["lat_deg"], "lon_deg": start2["lon_deg"],
                                            "alt_rel_m": 0.0, "armed": False, "landed": True})
     high = mgr.create(_req(vehicle_id="uav-2", mission_type="emergency"), "op")
+    assert not mgr.get(low.mission_id).data.get("replan_requested")  # no trajectory yet: nothing to avoid
+    high = _plan(mgr, high.mission_id)  # the trajectory appears: the lower one is told
+    assert high.state == "planned" and high.priority > low.priority
     assert mgr.get(low.mission_id).data.get("replan_requested")
     mgr.tick(low.mission_id)
     assert mgr.get(low.mission_id).state == "planning"
-    assert high.priority > low.priority
+
+
+def test_a_lower_mission_waits_for_the_higher_ones_to_be_planned(world):
+    """Missions requested together: the lower one does not plan before the higher one has a trajectory."""
+    mgr, fleet, _ = world
+    start2 = ll(32, 6)
+    fleet.views["uav-2"] = View(telemetry={"lat_deg": start2["lat_deg"], "lon_deg": start2["lon_deg"],
+                                           "alt_rel_m": 0.0, "armed": False, "landed": True})
+    high = mgr.create(_req(vehicle_id="uav-2", mission_type="public_safety"), "op")
+    low = mgr.create(_req(mission_type="recreational"), "op")
+    mgr.tick(low.mission_id)
+    low_now = mgr.get(low.mission_id)
+    assert "plan_id" not in low_now.data and low_now.data["waiting_for"] == high.mission_id
+    assert [e.name for e in mgr.missions.events(low.mission_id)][-1] == "mission.waiting"
+    _plan(mgr, high.mission_id)
+    low_now = _plan(mgr, low.mission_id)
+    assert low_now.state == "planned", low_now.reason
+    assert low_now.data["timetable"]["departure_unix_s"] > mgr.get(high.mission_id).data["timetable"][
+        "departure_unix_s"]
