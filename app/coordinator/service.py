@@ -298,11 +298,9 @@ class CoordinationManager:
                              f"{EMERGENCY_DECLARED_PRIORITY}", "critical",
                              priority=EMERGENCY_DECLARED_PRIORITY, previous_priority=old)]
 
+        # its own plan stays: it was already clear of everyone it then gave way to (re-planning it to leave at
+        # once would put it next to lower ones already flying there, which now avoid it only from afar)
         rec = self._change(mission_id, raise_priority, refuse_terminal=True)
-        if rec.state in (S.PLANNED.value, S.PLANNING.value) and rec.data.get("departure_unix_s"):
-            # it may have been waiting for others: now nobody outranks it, so it plans (and leaves) anew
-            self._change(mission_id, lambda r: (r.with_data(replan_requested="emergency declared",
-                                                            not_before_unix_s=None), []))
         self._notify_sharing(rec, f"{rec.vehicle_id} declared an emergency")
         return rec
 

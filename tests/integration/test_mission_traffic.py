@@ -257,16 +257,6 @@ def test_an_emergency_on_the_lowest_priority_makes_the_others_give_way(traffic):
     print(f"emergency scenario flown in {time.monotonic() - t0:.0f} s")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "Coordination Manager (app/coordinator/service.py): a higher-priority mission requested while a "
-        "lower one flies notifies it in create() -> _notify_sharing, before the new one has a timetable; the "
-        "lower one's in-flight repair (_replan_in_flight -> _avoid(_higher(m))) then avoids nothing, since "
-        "_higher skips missions without a timetable, and nothing tells it again once the higher one is "
-        "planned (_set_plan does not call _notify_sharing): the lower one never gives way"
-    ),
-)
 def test_a_higher_priority_requested_while_a_lower_one_flies_makes_it_replan_around_it(traffic):
     s = traffic
     ids = {"uav-dl": request(s, "uav-dl", other_end(s, "uav-dl"))["id"]}
