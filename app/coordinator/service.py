@@ -519,6 +519,8 @@ class CoordinationManager:
                 return self._fail(m, f"the risk map of the operational area could not be built: "
                                      f"{err.get('reason') or err.get('message') or 'unknown error'}")
             if job.state != "succeeded":
+                nav.revive_riskmap_if_stale(self.store, self.queue, job.job_id,
+                                            self.settings.riskmap.stale_after_s)
                 return None
             self._change(m.mission_id, lambda r: (r.with_data(map_version=job.job_id), [
                 _ev("mission.riskmap_ready", f"risk map {job.job_id[:12]} of the operational area ready",

@@ -33,6 +33,7 @@ __all__ = [
     "plan_job",
     "repair_job",
     "revive_plan_if_stale",
+    "revive_riskmap_if_stale",
     "riskmap_body",
     "riskmap_job",
     "submit_plan",
@@ -100,6 +101,17 @@ def newer_versions(store: Store, version_id: str) -> list[str]:
 def submit_plan(store: Store, queue: JobQueue, request: PlanCreate, *, owner: str) -> str:
     """Record and enqueue a plan job; its id (nothing recorded if the queue refuses it: it raises)."""
     return enqueue_plan(store, queue, request, owner=owner).plan_id
+
+
+def revive_riskmap_if_stale(store: Store, queue: JobQueue, job_id: str, limit_s: float) -> None:
+    """Send the area's risk-map job again if its worker stopped beating or nobody took it (as the risk-map
+    routes do when they look at a job)."""
+    from app.navigator.maps.jobs import revive_if_stale
+
+    jobs = RiskJobStore(store)
+    job = jobs.get(job_id)
+    if job is not None:
+        revive_if_stale(jobs, queue, job, limit_s)
 
 
 def revive_plan_if_stale(store: Store, queue: JobQueue, plan_id: str, limit_s: float) -> None:
