@@ -173,7 +173,8 @@ class System:
         return proc
 
     def start_uav(self, vid: str, system_id: int, *agent_args: str, speedup: float = 1.0,
-                  home: tuple[float, float] | None = None) -> None:
+                  home: tuple[float, float] | None = None, sim_args: tuple[str, ...] = ()) -> int:
+        """A simulator and its UAS agent; the simulator's UDP port."""
         port = free_port()
         lat, lon = home if home is not None else (60.1690, 24.9410 + 0.0005 * system_id)
         self.start(
@@ -190,6 +191,7 @@ class System:
             str(speedup),
             "--home",
             f"{lat},{lon},15",
+            *sim_args,
         )
         self.start(
             f"agent-{vid}",
@@ -204,6 +206,7 @@ class System:
             f"--identity={self.identity('uav', vid)}",
             *agent_args,
         )
+        return port
 
     def start_robot(self, rid: str, *agent_args: str, through_emulator: bool = False) -> None:
         endpoint = self.zenoh

@@ -17,7 +17,6 @@ import pytest
 
 from app.navigator.maps.repository import RiskMapRepository, StoredRiskMap
 from app.riskmap.geometry import MapGeometry
-from cloudnav.services import free_port
 from tests.integration.conftest import System, wait_until
 
 pytestmark = [pytest.mark.integration]
@@ -49,38 +48,8 @@ def start_uav(
     sim_args: tuple[str, ...] = (),
     agent_args: tuple[str, ...] = (),
 ) -> int:
-    """As :meth:`System.start_uav` at 1x, with simulator flags too; the simulator's UDP port."""
-    port = free_port()
-    s.start(
-        f"sim-{vid}",
-        "sim",
-        "uav",
-        "--id",
-        vid,
-        "--system-id",
-        str(system_id),
-        "--port",
-        str(port),
-        "--speedup",
-        "1.0",
-        "--home",
-        f"{home[0]},{home[1]},15",
-        *sim_args,
-    )
-    s.start(
-        f"agent-{vid}",
-        "agent",
-        "uav",
-        "--id",
-        vid,
-        "--mavlink",
-        f"udpin:127.0.0.1:{port}",
-        "--cloud",
-        s.zenoh,
-        f"--identity={s.identity('uav', vid)}",
-        *agent_args,
-    )
-    return port
+    """:meth:`System.start_uav` at 1x at ``home``; the simulator's UDP port."""
+    return s.start_uav(vid, system_id, *agent_args, speedup=1.0, home=home, sim_args=sim_args)
 
 
 @contextmanager
