@@ -31,13 +31,18 @@ def test_fleet_table_lists_vehicles_and_a_marker_moves(system, page, tmp_path):
         "() => JSON.parse(document.getElementById('map').dataset.markers || '[]').length > 2"
     )
     first_png = page.locator("#map").screenshot(path=str(tmp_path / "map-1.png"))
-    first = markers(page)
-    time.sleep(1.5)
+    a = markers(page)["robot/robot-1"]
+    # the robot drives slowly (0.4 m/s at most) and a loaded machine slows the simulation: wait for a move
+    # of more than a pixel rather than a fixed time
+    deadline = time.monotonic() + 15.0
+    while True:
+        time.sleep(0.5)
+        b = markers(page)["robot/robot-1"]
+        if abs(a["x"] - b["x"]) + abs(a["y"] - b["y"]) > 1.0 or time.monotonic() > deadline:
+            break
+    assert abs(a["x"] - b["x"]) + abs(a["y"] - b["y"]) > 1.0, f"robot marker did not move in 15 s: {a} -> {b}"
     second_png = page.locator("#map").screenshot(path=str(tmp_path / "map-2.png"))
-    second = markers(page)
     assert first_png != second_png, "the map did not change between two screenshots"
-    a, b = first["robot/robot-1"], second["robot/robot-1"]
-    assert abs(a["x"] - b["x"]) + abs(a["y"] - b["y"]) > 1.0, f"robot marker did not move: {a} -> {b}"
     # nothing was loaded from outside this server (no CDN)
     assert all(u.startswith(system.base_url) or u.startswith("ws://127.0.0.1") for u in requests), requests
 

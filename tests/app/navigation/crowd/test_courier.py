@@ -69,7 +69,12 @@ def test_time_budget_counts_the_search_only(tmp_path: Path) -> None:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # an empty cache: everything compiles
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env,
                          cwd=REPO, check=True).stdout.split()
-    assert out[0] == "success", out  # the straight line through the gap is valid: found at once
+    # compiling takes ~2.3 s on these machines, far more than the 0.3 s budget: had it been counted, the
+    # search would have had no time left and stopped at its first vertices. ~450 vertices grow in 0.3 s on
+    # an idle machine; whether RRT* has reached the goal by then is chance (about 1 run in 15 has not), so
+    # the test asks that the search ran, not that it succeeded
+    assert out[0] in ("success", "timeout"), out
+    assert int(out[1]) > 60, out
 
 
 def test_bad_budget_names_the_field(space: SearchSpace) -> None:
