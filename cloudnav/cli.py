@@ -323,7 +323,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     from app.api.auth import new_token
     from app.settings import Settings
     from cloudnav.services import free_port, redis_answers, start_embedded_redis
-    from cloudnav.supervisor import ProcessSpec, Supervisor
+    from cloudnav.supervisor import STATUS_FILE, ProcessSpec, Supervisor
 
     settings = Settings()
     data_dir = Path(args.data_dir or settings.data_dir).resolve()
@@ -356,11 +356,11 @@ def cmd_up(args: argparse.Namespace) -> int:
         "OPENBLAS_NUM_THREADS": "1",
         "PYTHONUNBUFFERED": "1",
     }
-    sup = Supervisor(data_dir / "logs")
+    sup = Supervisor(data_dir / "logs", status_path=data_dir / STATUS_FILE)
     sup.install_signal_handlers()
     me = [sys.executable, "-m", "cloudnav"]
     try:
-        sup.start(ProcessSpec("api", [*me, "api"], env))
+        sup.start(ProcessSpec("api", [*me, "api"], env, critical=True))  # given up on: everything stops
         sup.start(ProcessSpec("worker", worker_argv(args.concurrency), env))
         base_url = f"http://{args.host}:{args.port}"
         deadline = time.monotonic() + 60
@@ -475,22 +475,22 @@ def cmd_up(args: argparse.Namespace) -> int:
             f"  operator token: {token}\n  logs: {data_dir / 'logs'}\nPress Ctrl-C to stop.",
             flush=True,
         )
-        sup.watch()
+        rc = sup.watch()  # 1: it gave up on the API
     finally:
         sup.stop_all()
         if redis_proc is not None:
             redis_proc.terminate()
             redis_proc.wait(timeout=5)
         print("CloudNav stopped.", flush=True)
-    return 0
+    return rc
 
 
 # ------------------------------------------------------------------------------ parser
 def _add_link_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cloud",
-        default=os.environ.get("CLOUDNAV_AGENT_CLOUD_ENDPOINT", "tcp/127.0.0.1:7447"),
-        help="the cloud's Zenoh router endpoint (default tcp/127.0.0.1:7447)",
+        default=os.environ.get("CLOUDNAV_AGENT_CLOUD_ENDPOINT", "tls/127.0.0.1:7447"),
+        help="the cloud's Zenoh router endpoint (default tls/127.0.0.1:7447: mutual TLS, needs --identity)",
     )
     p.add_argument(
         "--degraded-ms", type=float, default=400.0, help="round trip above which the link is degraded"

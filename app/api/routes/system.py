@@ -14,6 +14,7 @@ from app.api.auth import Role, issue_token
 from app.api.deps import Admin, Auditor, Reader, StoreDep
 from app.api.errors import ApiError, error_responses
 from app.api.schemas import AuditEntryPublic, HealthPublic, TokenCreate, TokenCreatedPublic, TokenPublic
+from app.supervision import read_status, status_problems
 
 router = APIRouter()
 
@@ -64,10 +65,27 @@ def _health(request: Request) -> dict[str, Any]:
         return {"zid": bus.zid(), "listen": bus.listen}
 
     checks = {"redis": _check(check_redis), "store": _check(check_store), "zenoh": _check(check_zenoh)}
+    supervisor = _supervisor_check(st.settings.data_dir)
+    if supervisor is not None:
+        checks["supervisor"] = supervisor
     checks["worker"] = (
         _check(check_worker) if checks["redis"]["ok"] else {"ok": False, "error": "redis unreachable"}
     )
     return {"status": "ok" if all(c["ok"] for c in checks.values()) else "degraded", "checks": checks}
+
+
+def _supervisor_check(data_dir: Any) -> dict[str, Any] | None:
+    """The parts of ``cloudnav up`` as its supervisor last wrote them (:mod:`app.supervision`): not ok while
+    it has given up on a part, or when it went silent. None when no supervisor runs this system."""
+    doc = read_status(data_dir)
+    if doc is None or doc.get("state") != "running":
+        return None
+    problems = status_problems(doc, time.time())
+    parts = {name: p.get("state") for name, p in (doc.get("parts") or {}).items()}
+    out: dict[str, Any] = {"ok": not problems, "ms": None, "parts": parts}
+    if problems:
+        out["error"] = "; ".join(problems)
+    return out
 
 
 @router.get(
