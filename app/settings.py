@@ -18,7 +18,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_REDIS_URL``                 ``redis.url``                               ``redis://127.0.0.1:6379/0``
 ``CLOUDNAV_CELERY_QUEUE``              ``celery.queue``                            ``cloudnav``
 ``CLOUDNAV_VISIBILITY_TIMEOUT_S``      ``celery.visibility_timeout_s``             3600
-``CLOUDNAV_ZENOH_LISTEN``              ``zenoh.listen``                            ``tcp/127.0.0.1:7447``
+``CLOUDNAV_ZENOH_LISTEN``              ``zenoh.listen``                            ``tls/127.0.0.1:7447``
 ``CLOUDNAV_ZENOH_CONNECT``             ``zenoh.connect`` (JSON list)               ``[]``
 ``CLOUDNAV_ZENOH_ENABLED``             ``zenoh.enabled``                           true
 ``CLOUDNAV_API_HOST``                  ``api.host``                                ``127.0.0.1``
@@ -140,7 +140,11 @@ class ZenohSettings(BaseSettings):
 
     model_config = _config("CLOUDNAV_ZENOH_")
 
-    listen: str = Field(default="tcp/127.0.0.1:7447", description="the router endpoint agents connect to")
+    listen: str = Field(
+        default="tls/127.0.0.1:7447",
+        description="the router endpoint agents connect to (tls/: mutual TLS and access control; "
+        "tcp/ lets anyone in and is warned at start)",
+    )
     connect: list[str] = Field(default_factory=list, description="other routers to mesh with")
     enabled: bool = True
 

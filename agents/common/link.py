@@ -133,7 +133,7 @@ class AgentLinkConfig:
 
     kind: str
     agent_id: str
-    endpoint: str = "tcp/127.0.0.1:7447"
+    endpoint: str = "tls/127.0.0.1:7447"
     thresholds: LinkThresholds = field(default_factory=LinkThresholds)
     reconnect_after_s: float = 3.0
     open_retry_s: float = 0.5

@@ -11,7 +11,8 @@ class AgentSettings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="CLOUDNAV_AGENT_", extra="ignore")
 
-    cloud_endpoint: str = Field(default="tcp/127.0.0.1:7447", description="Zenoh router endpoint")
+    cloud_endpoint: str = Field(default="tls/127.0.0.1:7447",
+                                description="Zenoh router endpoint (tls/ needs the identity)")
     degraded_rtt_ms: float = Field(default=400.0, gt=0)
     loss_timeout_s: float = Field(default=1.5, gt=0)
     ping_period_s: float = Field(default=0.2, gt=0)

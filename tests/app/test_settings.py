@@ -123,7 +123,7 @@ def test_defaults_without_environment(clean_env):
     s = Settings()
     assert s.data_dir == Path(".cloudnav") and s.datasets_dir is None
     assert s.redis.url == "redis://127.0.0.1:6379/0" and s.celery.queue == "cloudnav"
-    assert s.zenoh.listen == "tcp/127.0.0.1:7447" and s.api.port == 8000
+    assert s.zenoh.listen == "tls/127.0.0.1:7447" and s.api.port == 8000
     assert s.riskmap.stale_after_s == 60.0 and s.celery.visibility_timeout_s == 3600.0
     assert s.resolved_database_url().endswith("/.cloudnav/cloudnav.sqlite3")
     lim = s.riskmap.limits()
