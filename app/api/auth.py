@@ -2,6 +2,10 @@
 
 Roles: ``operator`` (read, command vehicles and robots, manage tokens), ``viewer`` (read only), ``service``
 (a service application such as the Courier or Virgil apps: read and its own service endpoints).
+
+A ``service`` token is *automatic* (:data:`AUTOMATIC_ROLES`): it may send robot goals and request missions
+(the demo errands of ``cloudnav up`` have one), but an operator's hold on a vehicle or robot refuses them
+(:mod:`app.fleet.holds`); an ``operator`` token is a person, whose stops, goals and commands set the hold.
 """
 
 from __future__ import annotations
@@ -27,6 +31,10 @@ class Role(enum.StrEnum):
 READ_ROLES = frozenset({Role.OPERATOR, Role.VIEWER, Role.SERVICE})
 COMMAND_ROLES = frozenset({Role.OPERATOR})
 ADMIN_ROLES = frozenset({Role.OPERATOR})
+#: who may send robot goals: operators, and automatic clients subject to the operator holds
+GOAL_ROLES = frozenset({Role.OPERATOR, Role.SERVICE})
+#: automatic clients: refused while an operator holds the vehicle or robot
+AUTOMATIC_ROLES = frozenset({Role.SERVICE})
 
 TOKEN_PREFIX = "cn_"
 

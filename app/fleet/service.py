@@ -17,7 +17,8 @@ from collections.abc import Callable
 from typing import Any
 
 from app.fleet.bus import CloudBus
-from app.fleet.pki import Enrolment, Identity, Pki
+from app.fleet.holds import Holds
+from app.fleet.pki import AgentNotEnrolled, Enrolment, Identity, Pki
 from app.fleet.state import FleetChange, FleetState
 from app.settings import Settings
 from app.store import AgentRecord, EventRecord, Store
@@ -53,6 +54,8 @@ class FleetService:
             ping_period_s=settings.fleet.ping_period_s,
         )
         self.state = FleetState(self.thresholds)
+        self.holds = Holds(store, self.state)
+        self._flush_lock = threading.Lock()  # a retirement is not undone by a flush of an older view
         self.bus: CloudBus | None = None
         self._stop = threading.Event()
         self._persist_now = threading.Event()
@@ -76,6 +79,7 @@ class FleetService:
             self.state.load(
                 row.kind, row.agent_id, row.first_seen_unix_s, row.last_seen_unix_s, row.last_state
             )
+        self.holds.load()
         for ev in reversed(self.store.recent_events(100)):
             self._recent_events.append(_event_public(ev))
         if self.settings.zenoh.enabled:
@@ -178,6 +182,30 @@ class FleetService:
             "agent.revoked", Severity.WARNING, rec, actor,
             f"{rec.kind} {agent_id} revoked by {actor}: cut off the bus in {self.last_revocation_s:.3f} s",
         )
+        return rec
+
+    def retire(self, kind: str, agent_id: str, actor: str) -> Enrolment | None:
+        """Remove an agent from the registry for good: its enrolment (if it has an active one of this kind) is
+        revoked first, so it cannot come back on a secured bus; then it leaves the fleet state and the store
+        (its hold too). Returns the revoked enrolment (None: it had none). An agent that talks again with a
+        valid identity (or on an unsecured bus) is registered again, as on first contact."""
+        rec: Enrolment | None = None
+        try:
+            enrolment = self.pki.enrolment(agent_id)
+        except AgentNotEnrolled:
+            enrolment = None
+        if enrolment is not None and enrolment.kind == kind and enrolment.active:
+            rec = self.revoke(agent_id, actor)
+        with self._flush_lock:
+            self.state.remove(kind, agent_id)
+            self.store.delete_agent(kind, agent_id)
+        revoked = f"; its certificate (serial {rec.serial_hex}) is revoked" if rec is not None else ""
+        message = f"{kind} {agent_id} retired by {actor}: removed from the registry{revoked}"
+        log.warning("%s", message)
+        self._record_event(Event(source_kind="cloud", source_id=agent_id, t_unix_s=time.time(),
+                                 name="agent.retired", severity=Severity.WARNING, message=message,
+                                 data={"kind": kind, "actor": actor, "revoked": rec is not None}))
+        self._persist_now.set()
         return rec
 
     def _audit(self, name: str, severity: Severity, rec: Enrolment, actor: str, message: str) -> None:
@@ -322,6 +350,10 @@ class FleetService:
                 log.exception("persisting the fleet failed; retrying next period")
 
     def _flush(self) -> None:
+        with self._flush_lock:
+            self._flush_locked()
+
+    def _flush_locked(self) -> None:
         dirty = self.state.take_dirty()
         rows = [
             AgentRecord(

@@ -28,6 +28,7 @@ class _Entry:
     link_state: LinkState = LinkState.DISCONNECTED
     link_since_unix_s: float = field(default_factory=time.time)
     agent_link: dict[str, Any] | None = None  # what the agent says of the link (its last pong/telemetry)
+    hold: dict[str, Any] | None = None  # the operator hold, as the API shows it (app.fleet.holds)
     version: int = 0
     dirty: bool = True  # not yet persisted
     seq: int = 0
@@ -48,6 +49,7 @@ class AgentView:
     agent_link: dict[str, Any] | None
     telemetry: dict[str, Any] | None
     version: int
+    hold: dict[str, Any] | None = None
 
     def public(self) -> dict[str, Any]:
         """JSON-ready form used by REST and the WebSocket stream."""
@@ -64,6 +66,7 @@ class AgentView:
                 "agent_view": self.agent_link,
             },
             "telemetry": self.telemetry,
+            "hold": self.hold,
         }
 
 
@@ -209,6 +212,26 @@ class FleetState:
             self._notify()
         return changes
 
+    def set_hold(self, kind: str, agent_id: str, hold: dict[str, Any] | None) -> None:
+        """Show an operator hold (None: released) on a known agent (an unknown one is ignored)."""
+        with self._lock:
+            e = self._entries.get((kind, agent_id))
+            if e is None:
+                return
+            e.hold = hold
+            self._touch(e)
+        self._notify()
+
+    def remove(self, kind: str, agent_id: str) -> bool:
+        """Forget an agent (retired); False when it was not known. It is registered again if it talks."""
+        with self._lock:
+            e = self._entries.pop((kind, agent_id), None)
+            if e is not None:
+                self._version += 1
+        if e is not None:
+            self._notify()
+        return e is not None
+
     # ---------------------------------------------------------------- reads
     @property
     def version(self) -> int:
@@ -227,6 +250,7 @@ class FleetState:
             e.agent_link,
             e.telemetry,
             e.version,
+            e.hold,
         )
 
     def views(self, kind: str | None = None) -> list[AgentView]:

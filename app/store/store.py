@@ -76,6 +76,34 @@ class AuditRow(Base):
     __table_args__ = (Index("ix_audit_t", "t_unix_s"),)
 
 
+class HoldRow(Base):
+    """An operator hold on a vehicle or robot: automatic clients' goals and missions for it are refused until
+    an operator releases it (:mod:`app.fleet.holds`)."""
+
+    __tablename__ = "holds"
+    key: Mapped[str] = mapped_column(String(80), primary_key=True)  # "{kind}/{agent_id}"
+    kind: Mapped[str] = mapped_column(String(16))
+    agent_id: Mapped[str] = mapped_column(String(64))
+    token_id: Mapped[str] = mapped_column(String(32))
+    holder: Mapped[str] = mapped_column(String(120))  # the token's name
+    command: Mapped[str] = mapped_column(String(40))  # the operator command that set (or last renewed) it
+    since_unix_s: Mapped[float] = mapped_column(Float)
+    updated_unix_s: Mapped[float] = mapped_column(Float)
+
+
+@dataclass(frozen=True)
+class HoldRecord:
+    """An operator hold (plain, detached from the session)."""
+
+    kind: str
+    agent_id: str
+    token_id: str
+    holder: str
+    command: str
+    since_unix_s: float
+    updated_unix_s: float
+
+
 @dataclass(frozen=True)
 class AgentRecord:
     """A registry record (plain, detached from the session)."""
@@ -129,6 +157,10 @@ def _agent_record(r: AgentRow) -> AgentRecord:
     return AgentRecord(
         r.kind, r.agent_id, r.first_seen_unix_s, r.last_seen_unix_s, r.last_state, r.link_state, r.link_rtt_ms
     )
+
+
+def _hold_record(r: HoldRow) -> HoldRecord:
+    return HoldRecord(r.kind, r.agent_id, r.token_id, r.holder, r.command, r.since_unix_s, r.updated_unix_s)
 
 
 def _token_record(r: TokenRow) -> TokenRecord:
@@ -207,6 +239,51 @@ class Store:
             if kind is not None:
                 q = q.where(AgentRow.kind == kind)
             return [_agent_record(r) for r in s.scalars(q)]
+
+    def delete_agent(self, kind: str, agent_id: str) -> bool:
+        """Remove an agent from the registry (and its hold); False when it was not registered."""
+        with self._tx() as s:
+            key = f"{kind}/{agent_id}"
+            for row in (s.get(HoldRow, key), s.get(AgentRow, key)):
+                if row is not None:
+                    s.delete(row)
+            return row is not None
+
+    # ----------------------------------------------------------------- holds
+    def put_hold(self, row: HoldRecord) -> tuple[HoldRecord, bool]:
+        """Set or renew a hold: a new one is stored as given; an existing one keeps its ``since_unix_s``
+        and takes the new holder, command and ``updated_unix_s``. Returns the stored hold and whether it is
+        new."""
+        key = f"{row.kind}/{row.agent_id}"
+        with self._tx() as s:
+            rec = s.get(HoldRow, key)
+            new = rec is None
+            if rec is None:
+                rec = HoldRow(key=key, kind=row.kind, agent_id=row.agent_id, since_unix_s=row.since_unix_s)
+                s.add(rec)
+            rec.token_id, rec.holder, rec.command = row.token_id[:32], row.holder[:120], row.command[:40]
+            rec.updated_unix_s = row.updated_unix_s
+            s.flush()
+            return _hold_record(rec), new
+
+    def get_hold(self, kind: str, agent_id: str) -> HoldRecord | None:
+        with self._tx() as s:
+            rec = s.get(HoldRow, f"{kind}/{agent_id}")
+            return _hold_record(rec) if rec is not None else None
+
+    def list_holds(self) -> list[HoldRecord]:
+        with self._tx() as s:
+            return [_hold_record(r) for r in s.scalars(select(HoldRow).order_by(HoldRow.key))]
+
+    def delete_hold(self, kind: str, agent_id: str) -> HoldRecord | None:
+        """Remove a hold; the removed hold, or None when there was none."""
+        with self._tx() as s:
+            rec = s.get(HoldRow, f"{kind}/{agent_id}")
+            if rec is None:
+                return None
+            out = _hold_record(rec)
+            s.delete(rec)
+            return out
 
     # ----------------------------------------------------------------- tokens
     def add_token(self, row: TokenRecord) -> None:

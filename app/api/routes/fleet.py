@@ -1,4 +1,11 @@
-"""Fleet routes: vehicles, robots, links, events, commands, and the fleet stream (snapshot, then deltas)."""
+"""Fleet routes: vehicles, robots, links, events, commands, operator holds (release), retirement, and the
+fleet stream (snapshot, then deltas).
+
+An operator's command takes the vehicle's or robot's hold (:mod:`app.api.holds`): automatic clients'
+goals and missions for it are refused (409 ``operator_hold``) until ``POST .../{id}/release``.
+``DELETE /vehicles/{id}`` and ``DELETE /robots/{id}`` retire an agent: its certificate is revoked (as
+``POST /agents/{id}/revoke``) and it leaves the registry for good (409 while a mission of it is active).
+"""
 
 from __future__ import annotations
 
@@ -7,24 +14,30 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from fastapi import APIRouter, Query, WebSocket, status
+from fastapi import APIRouter, Query, Request, WebSocket, status
 from fastapi.concurrency import run_in_threadpool
 
 from app.api.audit import audited
+from app.api.auth import Principal
 from app.api.deps import Commander, FleetDep, Reader, StoreDep, StreamReader
 from app.api.errors import ApiError, error_responses
+from app.api.holds import release_hold, take_hold
 from app.api.schemas import (
     AgentPublic,
     CommandPublic,
     EventPublic,
     FleetSnapshotPublic,
     LinkPublic,
+    ReleasedPublic,
+    RetiredPublic,
     RobotCommandCreate,
     UavCommandCreate,
 )
 from app.api.streaming import Deltas, StreamSource, Throttle, serve_stream
+from app.fleet.holds import hold_public as fleet_hold_public
 from app.fleet.service import FleetService
 from app.fleet.state import AgentView
+from app.store import Store
 from protocol import CommandResult
 
 router = APIRouter(prefix="/api/v1", tags=["fleet"])
@@ -42,6 +55,8 @@ _NOT_ACCEPTED = {
 _READ = error_responses(401, 422)
 _ONE = error_responses(401, 404, 422)
 _COMMAND = error_responses(401, 403, 404, 409, 422, 502, 504)
+_RELEASE = error_responses(401, 403, 404, 422)
+_RETIRE = error_responses(401, 403, 404, 409, 422, 503)
 
 
 def _noun(kind: str) -> str:
@@ -124,6 +139,16 @@ def _send_command(
                          t_unix_s=ack.t_unix_s)
 
 
+def _operator_command(
+    fleet: FleetService, store: Store, principal: Principal, kind: str, agent_id: str, name: str,
+    params: dict[str, Any], timeout_s: float,
+) -> CommandPublic:
+    """An operator's command to a known agent holds it (:mod:`app.api.holds`), then it is sent."""
+    if fleet.state.view(kind, agent_id) is not None:
+        take_hold(store, fleet, principal, kind, agent_id, name)
+    return _send_command(fleet, kind, agent_id, name, params, timeout_s)
+
+
 @router.post("/vehicles/{vehicle_id}/commands", response_model=CommandPublic, responses=_COMMAND,
              summary="Command a drone (waits for its ack: 200 accepted; 409 rejected or disconnected, "
                      "422 invalid or unsupported, 502 failed, 504 no answer)")
@@ -133,7 +158,8 @@ async def command_vehicle(
     params = body.params.model_dump(mode="json", exclude_unset=True)
     return await run_in_threadpool(
         audited, store, principal, body.name, "uav", vehicle_id, params,
-        lambda: _send_command(fleet, "uav", vehicle_id, body.name, params, body.timeout_s),
+        lambda: _operator_command(fleet, store, principal, "uav", vehicle_id, body.name, params,
+                                  body.timeout_s),
     )
 
 
@@ -145,8 +171,62 @@ async def command_robot(
     params = body.params.model_dump(mode="json", exclude_unset=True)
     return await run_in_threadpool(
         audited, store, principal, body.name, "robot", robot_id, params,
-        lambda: _send_command(fleet, "robot", robot_id, body.name, params, body.timeout_s),
+        lambda: _operator_command(fleet, store, principal, "robot", robot_id, body.name, params,
+                                  body.timeout_s),
     )
+
+
+def _release(fleet: FleetService, store: Store, principal: Principal, kind: str, agent_id: str
+             ) -> dict[str, Any]:
+    agent_or_404(fleet, kind, agent_id)
+    hold = release_hold(store, fleet, principal, kind, agent_id)
+    return {"kind": kind, "id": agent_id, "released": None if hold is None else fleet_hold_public(hold)}
+
+
+@router.post("/vehicles/{vehicle_id}/release", response_model=ReleasedPublic, responses=_RELEASE,
+             summary="Release the operator hold of a drone: automatic clients may send it missions again")
+def release_vehicle(vehicle_id: str, fleet: FleetDep, store: StoreDep, principal: Commander
+                    ) -> dict[str, Any]:
+    return _release(fleet, store, principal, "uav", vehicle_id)
+
+
+@router.post("/robots/{robot_id}/release", response_model=ReleasedPublic, responses=_RELEASE,
+             summary="Release the operator hold of a robot: automatic clients may send it goals again")
+def release_robot(robot_id: str, fleet: FleetDep, store: StoreDep, principal: Commander) -> dict[str, Any]:
+    return _release(fleet, store, principal, "robot", robot_id)
+
+
+def _retire(request: Request, fleet: FleetService, principal: Principal, kind: str, agent_id: str
+            ) -> dict[str, Any]:
+    agent_or_404(fleet, kind, agent_id)
+    manager = getattr(request.app.state, "missions", None)
+    if kind == "uav" and manager is not None:
+        active = [m for m in manager.list(10_000, active_only=True) if m.vehicle_id == agent_id]
+        if active:
+            raise ApiError(409, "vehicle_has_active_mission",
+                           f"'{agent_id}' flies mission '{active[0].mission_id}' ({active[0].state}): "
+                           "abort it or let it end before retiring the vehicle")
+    actor = f"token {principal.token_id} ({principal.role.value})"
+    rec = fleet.retire(kind, agent_id, actor)  # the PKI unavailable: 503 by the handlers
+    return {"kind": kind, "id": agent_id, "revoked": rec is not None,
+            "cut_off_s": fleet.last_revocation_s if rec is not None else None}
+
+
+@router.delete("/vehicles/{vehicle_id}", response_model=RetiredPublic, responses=_RETIRE,
+               summary="Retire a drone: revoke its certificate and remove it from the registry for good "
+                       "(409 while a mission of it is active)")
+async def retire_vehicle(vehicle_id: str, request: Request, fleet: FleetDep, store: StoreDep,
+                         principal: Commander) -> dict[str, Any]:
+    return await run_in_threadpool(audited, store, principal, "retire", "uav", vehicle_id, {},
+                                   lambda: _retire(request, fleet, principal, "uav", vehicle_id))
+
+
+@router.delete("/robots/{robot_id}", response_model=RetiredPublic, responses=_RETIRE,
+               summary="Retire a robot: revoke its certificate and remove it from the registry for good")
+async def retire_robot(robot_id: str, request: Request, fleet: FleetDep, store: StoreDep,
+                       principal: Commander) -> dict[str, Any]:
+    return await run_in_threadpool(audited, store, principal, "retire", "robot", robot_id, {},
+                                   lambda: _retire(request, fleet, principal, "robot", robot_id))
 
 
 @router.get("/fleet", response_model=FleetSnapshotPublic, responses=error_responses(401),

@@ -5,7 +5,8 @@ intent (ASTM F3548 4D volumes).
 Thin: the Coordination Manager (:class:`app.coordinator.service.CoordinationManager`, started in this router's
 lifespan) checks, records and drives each mission; refusals are its typed errors, answered by the handlers
 registered once (422 naming the field, 409 for a vehicle offline or busy or a finished mission, 404).
-Mutating routes are audited.
+Mutating routes are audited. An operator's mission or abort holds the drone (:mod:`app.api.holds`): an
+automatic client's new mission for it is refused (409 ``operator_hold``) until an operator releases it.
 """
 
 from __future__ import annotations
@@ -31,8 +32,19 @@ from fastapi.responses import HTMLResponse
 
 from app.api.audit import audited
 from app.api.auth import Principal, Role
-from app.api.deps import WS_NOT_FOUND, Broker, Commander, Reader, SettingsDep, StoreDep, StreamReader, require
+from app.api.deps import (
+    WS_NOT_FOUND,
+    Broker,
+    Commander,
+    FleetDep,
+    Reader,
+    SettingsDep,
+    StoreDep,
+    StreamReader,
+    require,
+)
 from app.api.errors import error_responses
+from app.api.holds import refuse_if_held, take_hold
 from app.api.schemas import (
     MissionCreate,
     MissionEventPublic,
@@ -114,10 +126,16 @@ def mission_public(m: MissionRecord, track: list[tuple[float, float, float, floa
              responses=error_responses(401, 403, 409, 422, 503),
              summary="Request a drone mission: operational area and priority assigned, risk map and plan "
                      "computed, mission uploaded and flown (follow it on GET or the WebSocket)")
-def create_mission(body: MissionCreate, response: Response, store: StoreDep, manager: Manager,
-                   who: MissionRequester) -> Any:
-    m = audited(store, who, "mission.create", "uav", body.vehicle_id, body.model_dump(mode="json"),
-                lambda: manager.create(body, who.name), status_code=202)
+def create_mission(body: MissionCreate, response: Response, store: StoreDep, fleet: FleetDep,
+                   manager: Manager, who: MissionRequester) -> Any:
+    def create() -> MissionRecord:
+        refuse_if_held(fleet, who, "uav", body.vehicle_id)
+        m = manager.create(body, who.name)
+        take_hold(store, fleet, who, "uav", body.vehicle_id, "mission.create")
+        return m
+
+    m = audited(store, who, "mission.create", "uav", body.vehicle_id, body.model_dump(mode="json"), create,
+                status_code=202)
     response.headers["Location"] = f"/api/v1/missions/{m.mission_id}"
     return mission_public(m, [])
 
@@ -209,9 +227,13 @@ def mission_report(mission_id: str, manager: Manager, settings: SettingsDep, _: 
 
 
 def _action(name: str, fn: Callable[[CoordinationManager, str, str], MissionRecord]) -> Callable[..., Any]:
-    def route(mission_id: str, store: StoreDep, manager: Manager, who: Commander) -> Any:
-        m = audited(store, who, f"mission.{name}", "mission", mission_id, {},
-                    lambda: fn(manager, mission_id, who.name))
+    def route(mission_id: str, store: StoreDep, fleet: FleetDep, manager: Manager, who: Commander) -> Any:
+        def act() -> MissionRecord:
+            if name == "abort":  # the operator takes the drone: no automatic mission replaces the aborted one
+                take_hold(store, fleet, who, "uav", manager.get(mission_id).vehicle_id, "mission.abort")
+            return fn(manager, mission_id, who.name)
+
+        m = audited(store, who, f"mission.{name}", "mission", mission_id, {}, act)
         return mission_public(m, manager.missions.track(m.mission_id))
 
     route.__name__ = f"mission_{name}"

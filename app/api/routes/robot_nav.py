@@ -15,13 +15,15 @@ import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, FastAPI, Request, Response, WebSocket, status
+from fastapi import APIRouter, Depends, FastAPI, Request, Response, WebSocket, status
 
 from app.api.audit import audited
-from app.api.deps import Commander, FleetDep, Reader, StoreDep, StreamReader
+from app.api.auth import GOAL_ROLES, Principal
+from app.api.deps import Commander, FleetDep, Reader, StoreDep, StreamReader, require
 from app.api.errors import ApiError, error_responses
+from app.api.holds import refuse_if_held, take_hold
 from app.api.routes.fleet import agent_or_404
 from app.api.schemas import GoalCreate, NavGoalPublic, NavSnapshotPublic, RobotMapPublic
 from app.api.streaming import Deltas, StreamSource, Throttle, serve_stream
@@ -29,6 +31,7 @@ from app.fleet.service import FleetService
 from app.navigator.robots.maps import MapError, RobotMap, load_map, map_png
 from app.navigator.robots.service import NAV_EVENT_KEY
 from app.navigator.robots.view import RobotNavView
+from app.store import Store
 from protocol import Event, NavGoal, Pose, RobotControl, RobotPath, RobotScan, robot_key, robot_pattern
 
 
@@ -40,6 +43,9 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 
 router = APIRouter(prefix="/api/v1", tags=["robot navigation"], lifespan=_lifespan)
+
+#: operators, and automatic clients (``service`` tokens: refused 409 ``operator_hold`` while a robot is held)
+GoalSender = Annotated[Principal, Depends(require(GOAL_ROLES, "send robot goals"))]
 
 _WIRE_LOCK = threading.Lock()
 _PNG = {200: {"description": "A PNG image", "content": {"image/png": {"schema": {"type": "string",
@@ -84,16 +90,20 @@ def _robot_map(app: Any, fleet: FleetService, view: RobotNavView, robot_id: str)
 
 @router.post("/robots/{robot_id}/goal", status_code=status.HTTP_202_ACCEPTED, response_model=NavGoalPublic,
              responses=error_responses(401, 403, 404, 409, 422, 503),
-             summary="Send a robot to a pose: the navigator plans and streams the path, and keeps it valid")
+             summary="Send a robot to a pose: the navigator plans and streams the path, and keeps it valid "
+                     "(an operator's goal holds the robot; an automatic client's is refused while held)")
 def post_goal(
-    robot_id: str, body: GoalCreate, request: Request, fleet: FleetDep, store: StoreDep, principal: Commander
+    robot_id: str, body: GoalCreate, request: Request, fleet: FleetDep, store: StoreDep, principal: GoalSender
 ) -> NavGoalPublic:
     return audited(store, principal, "goal", "robot", robot_id, body.model_dump(mode="json"),
-                   lambda: _send_goal(robot_id, body, request, fleet), status_code=status.HTTP_202_ACCEPTED)
+                   lambda: _send_goal(robot_id, body, request, fleet, store, principal),
+                   status_code=status.HTTP_202_ACCEPTED)
 
 
-def _send_goal(robot_id: str, body: GoalCreate, request: Request, fleet: FleetService) -> NavGoalPublic:
+def _send_goal(robot_id: str, body: GoalCreate, request: Request, fleet: FleetService, store: Store,
+               principal: Principal) -> NavGoalPublic:
     v = agent_or_404(fleet, "robot", robot_id)
+    refuse_if_held(fleet, principal, "robot", robot_id)
     if not v.present:
         raise ApiError(409, "agent_disconnected", f"'{robot_id}' is disconnected: the goal cannot reach it")
     view = nav_view(request.app)
@@ -103,6 +113,7 @@ def _send_goal(robot_id: str, body: GoalCreate, request: Request, fleet: FleetSe
     theta = math.remainder(body.theta_rad, 2 * math.pi)
     goal = NavGoal(robot_id=robot_id, action="goal", planner=body.planner, issued_unix_s=time.time(),
                    goal=Pose(x_m=body.x_m, y_m=body.y_m, theta_rad=theta))
+    take_hold(store, fleet, principal, "robot", robot_id, "goal")
     _publish(fleet, goal)
     return NavGoalPublic(robot_id=robot_id, action="goal", goal=goal.goal.model_dump(exclude={"type"})
                          if goal.goal else None, planner=body.planner, issued_unix_s=goal.issued_unix_s,
@@ -127,14 +138,17 @@ def _check_goal(m: RobotMap, x_m: float, y_m: float) -> None:
 
 @router.post("/robots/{robot_id}/stop", status_code=status.HTTP_202_ACCEPTED, response_model=NavGoalPublic,
              responses=error_responses(401, 403, 404, 422, 503),
-             summary="Cancel the robot's goal: the navigator sends a cancelled path")
+             summary="Cancel the robot's goal: the navigator sends a cancelled path; the robot is held (no "
+                     "automatic goal) until an operator releases it")
 def post_stop(robot_id: str, fleet: FleetDep, store: StoreDep, principal: Commander) -> NavGoalPublic:
-    return audited(store, principal, "stop", "robot", robot_id, {}, lambda: _send_stop(robot_id, fleet),
+    return audited(store, principal, "stop", "robot", robot_id, {},
+                   lambda: _send_stop(robot_id, fleet, store, principal),
                    status_code=status.HTTP_202_ACCEPTED)
 
 
-def _send_stop(robot_id: str, fleet: FleetService) -> NavGoalPublic:
+def _send_stop(robot_id: str, fleet: FleetService, store: Store, principal: Principal) -> NavGoalPublic:
     agent_or_404(fleet, "robot", robot_id)
+    take_hold(store, fleet, principal, "robot", robot_id, "stop")
     goal = NavGoal(robot_id=robot_id, action="stop", issued_unix_s=time.time())
     _publish(fleet, goal)
     return NavGoalPublic(robot_id=robot_id, action="stop", goal=None, planner=goal.planner,

@@ -32,6 +32,16 @@ class AgentLinkPublic(PublicModel):
     agent_view: dict[str, Any] | None = Field(description="the agent's own view of the link")
 
 
+class HoldPublic(PublicModel):
+    """An operator hold: automatic clients' goals and missions for the agent are refused until released."""
+
+    holder: str = Field(description="the name of the operator token that holds it")
+    token_id: str
+    command: str = Field(description="the operator command that set (or last renewed) the hold")
+    since_unix_s: float
+    updated_unix_s: float
+
+
 class AgentPublic(PublicModel):
     """A drone or robot of the registry with its latest telemetry."""
 
@@ -42,6 +52,24 @@ class AgentPublic(PublicModel):
     present: bool = Field(description="its liveliness token is on the bus")
     link: AgentLinkPublic
     telemetry: dict[str, Any] | None = Field(description="the last UavTelemetry / RobotTelemetry payload")
+    hold: HoldPublic | None = Field(default=None, description="the operator hold, if one is set")
+
+
+class ReleasedPublic(PublicModel):
+    """The answer to a release: the hold that was removed (null: there was none)."""
+
+    kind: Literal["uav", "robot"]
+    id: str
+    released: HoldPublic | None
+
+
+class RetiredPublic(PublicModel):
+    """A retired agent: removed from the registry; its certificate revoked if it had an active one."""
+
+    kind: Literal["uav", "robot"]
+    id: str
+    revoked: bool = Field(description="an active enrolment of the agent was revoked (it is cut off the bus)")
+    cut_off_s: float | None = Field(description="seconds from the revocation to the router without the agent")
 
 
 class LinkPublic(PublicModel):
