@@ -320,7 +320,18 @@ def http_error_response(exc: HTTPException) -> JSONResponse:
 
 async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, HTTPException)
+    if _unreadable_body(exc):
+        return _answer(status.HTTP_422_UNPROCESSABLE_CONTENT, "invalid_json", None,
+                       f"the body cannot be read as JSON ({type(exc.__cause__).__name__})",
+                       "the body is not valid JSON")
     return http_error_response(exc)
+
+
+def _unreadable_body(exc: HTTPException) -> bool:
+    """FastAPI's own 400 for a body it could not decode at all (not UTF-8: ``UnicodeDecodeError``), which no
+    route declares: it is the same fault as a JSON syntax error (422 ``invalid_json``), so it answers so."""
+    return (exc.status_code == 400 and not isinstance(exc, ApiError)
+            and isinstance(exc.__cause__, UnicodeDecodeError | ValueError))
 
 
 def domain_error(exc: Exception) -> tuple[int, str, str | None, str, str]:
