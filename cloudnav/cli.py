@@ -460,14 +460,18 @@ def cmd_up(args: argparse.Namespace) -> int:
                         env,
                     )
                 )
+            from cloudnav.demo_robots import automatic_token
+
+            # the demo loops are automatic clients (a service token): an operator's hold refuses them
+            auto = automatic_token(base_url, token) if args.uavs or args.robots else ""
             if args.uavs:
                 from cloudnav.demo_missions import start_missions_in_background
 
-                start_missions_in_background(base_url, token, [f"uav-{i + 1}" for i in range(args.uavs)])
+                start_missions_in_background(base_url, auto, [f"uav-{i + 1}" for i in range(args.uavs)])
             if args.robots:
                 from cloudnav.demo_robots import start_errands_in_background
 
-                start_errands_in_background(base_url, token, [f"robot-{j + 1}" for j in range(args.robots)])
+                start_errands_in_background(base_url, auto, [f"robot-{j + 1}" for j in range(args.robots)])
         print(
             f"\nCloudNav is up.\n  dashboard: {base_url}/dashboard/#token={token}\n"
             f"  missions:  {base_url}/missions/#token={token}  (the drones fly demo missions)\n"

@@ -6,6 +6,10 @@ OSM buildings), plans with riskRRT^X, uploads and monitors the mission. Stops wi
 The sites lie where the ADPM EVO's risk at 50 m is below the ELOS (north of the centre: Töölönlahti, the
 railway yards, Kruununhaka): the dense centre is above it for this aircraft (thesis §3.4), and a mission
 whose start or goal is there is refused with the reason.
+
+An automatic client (a ``service`` token from ``cloudnav up``): while an operator holds a drone (a command,
+an abort, an operator's mission) its new missions are refused with 409 ``operator_hold``; the loop waits and
+tries again, logging the pause once.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Sequence
+
+from cloudnav.demo_robots import HELD_RETRY_S, held_by_operator
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +37,7 @@ def run_missions(base_url: str, token: str, vehicle_id: str, site: tuple[float, 
     home: tuple[float, float] | None = None
     outbound = True
     last_refusal = ""
+    held = False
     with httpx.Client(base_url=base_url, headers={"Authorization": f"Bearer {token}"}, timeout=10.0) as http:
         while not stop.is_set():
             try:
@@ -49,6 +56,16 @@ def run_missions(base_url: str, token: str, vehicle_id: str, site: tuple[float, 
                 log.debug("demo mission for %s: %s", vehicle_id, exc)
                 stop.wait(3.0)
                 continue
+            why = held_by_operator(r)
+            if why is not None:  # an operator has the drone: wait for the release, say so once
+                if not held:
+                    log.info("demo missions of %s paused: %s", vehicle_id, why)
+                    held = True
+                stop.wait(HELD_RETRY_S)
+                continue
+            if held and r.status_code == 202:
+                log.info("demo missions of %s resumed: the operator released it", vehicle_id)
+            held = False
             if r.status_code != 202:  # offline, busy (an operator's mission), or refused: try again later
                 msg = r.text[:300]
                 if msg != last_refusal:

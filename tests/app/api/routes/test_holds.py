@@ -1,6 +1,7 @@
-"""Operator holds: an operator's stop, goal or command holds the robot or drone; automatic clients (``service``
-tokens) are refused with 409 ``operator_hold`` until an operator releases it; holds survive an API restart and
-their setting and release are audited. On the API in-process (no bus: what would be published is captured)."""
+"""Operator holds: an operator's stop, goal or command holds the robot or drone; automatic clients
+(``service`` tokens) are refused with 409 ``operator_hold`` until an operator releases it; holds survive an
+API restart and their setting and release are audited. On the API in-process (no bus: what would be
+published is captured)."""
 
 from __future__ import annotations
 
@@ -60,11 +61,13 @@ def test_stop_holds_the_robot_automatic_goals_are_refused_until_an_operator_rele
     r = client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=auto)
     assert r.status_code == 409, r.text
     err = r.json()["error"]
-    assert err["code"] == "operator_hold" and "bootstrap operator" in err["message"] and "since" in err["reason"]
+    assert err["code"] == "operator_hold" and "bootstrap operator" in err["message"]
+    assert "since" in err["reason"]
     assert len(published) == n  # nothing reached the navigator
     # the operator's own goal wins, and keeps the hold
     assert client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=bearer()).status_code == 202
-    assert client.get("/api/v1/robots/rb-1", headers=bearer()).json()["hold"]["since_unix_s"] == hold["since_unix_s"]
+    renewed = client.get("/api/v1/robots/rb-1", headers=bearer()).json()["hold"]
+    assert renewed["since_unix_s"] == hold["since_unix_s"] and renewed["command"] == "goal"
     assert client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=auto).status_code == 409
     # only an operator releases
     assert client.post("/api/v1/robots/rb-1/release", headers=bearer(client.viewer)).status_code == 403
@@ -77,7 +80,8 @@ def test_stop_holds_the_robot_automatic_goals_are_refused_until_an_operator_rele
     assert client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=auto).status_code == 202
     # automatic clients may not stop, command or release: those are a person's
     assert client.post("/api/v1/robots/rb-1/stop", headers=auto).status_code == 403
-    assert client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=bearer(client.viewer)).status_code == 403
+    viewer = bearer(client.viewer)
+    assert client.post("/api/v1/robots/rb-1/goal", json=GOAL, headers=viewer).status_code == 403
     audit = [(e["command"], e["role"], e["status_code"])
              for e in client.get("/api/v1/audit", headers=bearer()).json()][::-1]
     assert ("hold.set", "operator", 200) in audit and ("goal", "service", 409) in audit
@@ -107,7 +111,8 @@ def test_the_hold_survives_an_api_restart(tmp_path, published):
 
 def test_a_vehicle_command_holds_the_drone_against_automatic_missions(client, monkeypatch):
     def accepted(fleet, kind, agent_id, name, params, timeout_s):  # type: ignore[no-untyped-def]
-        return CommandPublic(command_id="c-1", result=CommandResult.ACCEPTED, message="", t_unix_s=time.time())
+        return CommandPublic(command_id="c-1", result=CommandResult.ACCEPTED, message="",
+                             t_unix_s=time.time())
 
     monkeypatch.setattr(fleet_routes, "_send_command", accepted)
     mission = {"vehicle_id": "uav-1", "goal": {"lat_deg": 60.17, "lon_deg": 24.94}, "altitude_m": 50.0}
@@ -135,6 +140,6 @@ def test_aborting_a_mission_holds_its_drone(client, monkeypatch):
     r = client.post("/api/v1/missions/m-1/abort", headers=bearer())  # already ended: 409, the hold is taken
     assert r.status_code == 409, r.text
     assert client.get("/api/v1/vehicles/uav-1", headers=bearer()).json()["hold"]["command"] == "mission.abort"
-    r = client.post("/api/v1/missions", json={"vehicle_id": "uav-1", "goal": {"lat_deg": 60.17, "lon_deg": 24.94}},
-                    headers=bearer(client.auto))
+    mission = {"vehicle_id": "uav-1", "goal": {"lat_deg": 60.17, "lon_deg": 24.94}}
+    r = client.post("/api/v1/missions", json=mission, headers=bearer(client.auto))
     assert r.status_code == 409 and r.json()["error"]["code"] == "operator_hold"

@@ -28,7 +28,7 @@ def test_retire_removes_the_agent_for_good_and_revokes_its_certificate(tmp_path)
         fleet._flush()  # both in the store, as after a while of running
         assert c.delete("/api/v1/vehicles/uav-7", headers=bearer(viewer)).status_code == 403
         assert c.delete("/api/v1/vehicles/nobody", headers=bearer()).status_code == 404
-        assert c.delete("/api/v1/vehicles/rb-fake", headers=bearer()).status_code == 404  # a robot, not a drone
+        assert c.delete("/api/v1/vehicles/rb-fake", headers=bearer()).status_code == 404  # a robot
         r = c.delete("/api/v1/vehicles/uav-7", headers=bearer())
         assert r.status_code == 200, r.text
         assert r.json()["revoked"] is True and r.json()["kind"] == "uav"
@@ -43,7 +43,8 @@ def test_retire_removes_the_agent_for_good_and_revokes_its_certificate(tmp_path)
         assert names.count("agent.retired") == 2 and "agent.revoked" in names
         audit = [(e["command"], e["target_id"], e["status_code"])
                  for e in c.get("/api/v1/audit", headers=bearer()).json()]
-        assert ("retire", "uav-7", 200) in audit and ("retire", "uav-7", 403) not in audit  # 403: not a command
+        assert ("retire", "uav-7", 200) in audit
+        assert ("retire", "uav-7", 403) not in audit  # refused before it is a command
         assert ("retire", "nobody", 404) in audit
     with _client(settings) as c:  # a restarted API does not bring them back
         assert c.get("/api/v1/vehicles", headers=bearer()).json() == []
