@@ -59,6 +59,21 @@ environment variable                   setting                                  
 ``CLOUDNAV_MISSION_CELL_SIZE_M``       ``missions.cell_size_m``                    10
 ``CLOUDNAV_MISSION_MAP_SOURCES``       ``missions.map_sources`` (JSON object)      the Helsinki OSM sources
 ``CLOUDNAV_MISSION_UPLOAD_TIMEOUT_S``  ``missions.upload_timeout_s``               30
+``CLOUDNAV_COURIER_DIRECTORY``         ``courier.directory``                       ``data/courier`` (carried)
+``CLOUDNAV_COURIER_TICK_HZ``           ``courier.tick_hz``                         2
+``CLOUDNAV_COURIER_LEASE_S``           ``courier.lease_s``                         5
+``CLOUDNAV_COURIER_ANSWER_S``          ``courier.answer_s``                        120
+``CLOUDNAV_COURIER_START_S``           ``courier.start_s``                         60
+``CLOUDNAV_COURIER_PAUSED_S``          ``courier.paused_s``                        60
+``CLOUDNAV_COURIER_RECOVERY_S``        ``courier.recovery_s``                      60
+``CLOUDNAV_COURIER_BLOCKED_ALERT_S``   ``courier.blocked_alert_s``                 120
+``CLOUDNAV_COURIER_DOCKING_S``         ``courier.docking_s``                       90
+``CLOUDNAV_COURIER_ARRIVED_DWELL_S``   ``courier.arrived_dwell_s``                 5
+``CLOUDNAV_COURIER_ROBOT_WAIT_S``      ``courier.robot_wait_s``                    300
+``CLOUDNAV_COURIER_BATTERY_MIN_PCT``   ``courier.battery_min_pct``                 20
+``CLOUDNAV_COURIER_BATTERY_HYST_PCT``  ``courier.battery_hysteresis_pct``          10
+``CLOUDNAV_COURIER_MAX_RTT_MS``        ``courier.max_rtt_ms``                      400
+``CLOUDNAV_COURIER_PLANNER``           ``courier.planner``                         ``courier``
 =====================================  ==========================================  ==========================
 
 (:data:`ENV_NAMES` is this table as data; a test keeps the two equal.) The on-board agents have their own
@@ -86,6 +101,7 @@ __all__ = [
     "ENV_NAMES",
     "ApiSettings",
     "CelerySettings",
+    "CourierSettings",
     "FleetSettings",
     "MissionSettings",
     "RedisSettings",
@@ -269,6 +285,44 @@ class MissionSettings(BaseSettings):
     upload_timeout_s: float = Field(default=30.0, gt=0, le=120)
 
 
+class CourierSettings(BaseSettings):
+    """The Courier Service Manager (thesis §9.2.2, Fig. 9.7): its directory, loop, time-outs, battery and link
+    rules."""
+
+    model_config = _config("CLOUDNAV_COURIER_")
+
+    directory: Path | None = Field(default=None, description="the directory of people and offices (JSON); "
+                                   "default: the carried data/courier/directory.json")
+    tick_hz: float = Field(default=2.0, gt=0, le=20, description="rate of the service loop")
+    lease_s: float = Field(default=5.0, gt=0, le=120,
+                           description="a robot service's lease in Redis; another replica takes over")
+    answer_s: float = Field(default=120.0, gt=0, description="the receiver's answer; then no_answer")
+    start_s: float = Field(default=60.0, gt=0, description="ready without Start; then back to dock")
+    paused_s: float = Field(default=60.0, gt=0, description="paused; then back to dock")
+    recovery_s: float = Field(default=60.0, gt=0, description="recovery that does not end; blocked")
+    blocked_alert_s: float = Field(default=120.0, gt=0,
+                                   description="blocked: the visit fails and the alert repeats this often")
+    docking_s: float = Field(default=90.0, gt=0, description="docking that does not end; blocked")
+    arrived_dwell_s: float = Field(default=5.0, ge=0, description="at the office before going back")
+    robot_wait_s: float = Field(default=300.0, gt=0,
+                                        description="a visit no robot was assigned to fails after this")
+    battery_min_pct: float = Field(default=20.0, ge=0, le=100,
+                                   description="below it a robot is unavailable and docks")
+    battery_hysteresis_pct: float = Field(default=10.0, ge=0, le=100,
+                                          validation_alias="CLOUDNAV_COURIER_BATTERY_HYST_PCT",
+                                          description="available again at battery_min_pct + this")
+    max_rtt_ms: float = Field(default=400.0, gt=0,
+                              description="link round trip above which the service is unavailable (§9.2.2)")
+    planner: str = Field(default="courier", pattern=r"^(courier|dynamic|from_scratch)$",
+                         description="the navigator planner of Courier goals (courier: RRT* cost (9.1))")
+
+    def resolved_directory(self) -> Path:
+        """``directory``, else ``courier/directory.json`` of the carried data sets."""
+        if self.directory is not None:
+            return self.directory
+        return default_datasets_dir() / "courier" / "directory.json"
+
+
 class Settings(BaseSettings):
     """Everything the cloud processes (API, workers, navigator) need, in groups."""
 
@@ -290,6 +344,7 @@ class Settings(BaseSettings):
     riskmap: RiskMapSettings = Field(default_factory=RiskMapSettings)
     robots: RobotNavSettings = Field(default_factory=RobotNavSettings)
     missions: MissionSettings = Field(default_factory=MissionSettings)
+    courier: CourierSettings = Field(default_factory=CourierSettings)
 
     def resolved_datasets_dir(self) -> Path:
         """``datasets_dir``, else the data sets carried by the checkout or the installed package."""

@@ -73,6 +73,21 @@ VALUES: dict[str, tuple[str, object]] = {
     "CLOUDNAV_MISSION_CELL_SIZE_M": ("20", 20.0),
     "CLOUDNAV_MISSION_MAP_SOURCES": ('{"population": {"kind": "none"}}', {"population": {"kind": "none"}}),
     "CLOUDNAV_MISSION_UPLOAD_TIMEOUT_S": ("10", 10.0),
+    "CLOUDNAV_COURIER_DIRECTORY": ("/srv/dir.json", Path("/srv/dir.json")),
+    "CLOUDNAV_COURIER_TICK_HZ": ("4", 4.0),
+    "CLOUDNAV_COURIER_LEASE_S": ("3", 3.0),
+    "CLOUDNAV_COURIER_ANSWER_S": ("30", 30.0),
+    "CLOUDNAV_COURIER_START_S": ("20", 20.0),
+    "CLOUDNAV_COURIER_PAUSED_S": ("25", 25.0),
+    "CLOUDNAV_COURIER_RECOVERY_S": ("35", 35.0),
+    "CLOUDNAV_COURIER_BLOCKED_ALERT_S": ("45", 45.0),
+    "CLOUDNAV_COURIER_DOCKING_S": ("55", 55.0),
+    "CLOUDNAV_COURIER_ARRIVED_DWELL_S": ("2", 2.0),
+    "CLOUDNAV_COURIER_ROBOT_WAIT_S": ("100", 100.0),
+    "CLOUDNAV_COURIER_BATTERY_MIN_PCT": ("15", 15.0),
+    "CLOUDNAV_COURIER_BATTERY_HYST_PCT": ("5", 5.0),
+    "CLOUDNAV_COURIER_MAX_RTT_MS": ("300", 300.0),
+    "CLOUDNAV_COURIER_PLANNER": ("dynamic", "dynamic"),
 }
 
 
