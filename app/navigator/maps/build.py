@@ -75,7 +75,8 @@ def build_layers(spec: RiskMapSpec, data_dir: Path) -> Layers:
     ------
     SourceOutsideAreaError
         If a census grid, raster or OSM extract covers none of the map's cells (e.g. a file in
-        another CRS than the one it declares), naming the source and both extents.
+        another CRS than the one it declares), or a census or raster file whose extent leaves part of
+        the area out, naming the source and both extents.
     """
     return build_layers_and_coverage(spec, data_dir)[0]
 
@@ -94,8 +95,10 @@ def build_layers_and_coverage(spec: RiskMapSpec, data_dir: Path) -> tuple[Layers
     )
     from app.navigator.maps.formats.coverage import (
         census_coverage,
+        extent_coverage,
         osm_coverage,
         raster_coverage,
+        require_cover,
         require_overlap,
     )
     from app.navigator.maps.formats.demo import demo_antennas
@@ -141,6 +144,8 @@ def build_layers_and_coverage(spec: RiskMapSpec, data_dir: Path) -> tuple[Layers
             label = f"census {pop.get('dataset') or p.name}"
         c = census_coverage(g, census)
         require_overlap(g, census, c, field="sources.population", label=label)
+        if pop.get("geojson") is None:  # a file: it must hold the whole area
+            require_cover(g, census, extent_coverage(g, census), field="sources.population", label=label)
         share["population_density_ppl_per_m2"] = c
         D = population_from_census(g, census)
         if hour is not None:
@@ -151,6 +156,7 @@ def build_layers_and_coverage(spec: RiskMapSpec, data_dir: Path) -> tuple[Layers
         c = raster_coverage(g, raster)
         label = f"raster {pop.get('dataset') or pop.get('path')}"
         require_overlap(g, raster, c, field="sources.population", label=label)
+        require_cover(g, raster, extent_coverage(g, raster), field="sources.population", label=label)
         share["population_density_ppl_per_m2"] = c
         D = population_from_raster(g, raster, kind="count")
         sources["population_density_ppl_per_m2"] = f"raster {pop.get('dataset') or pop.get('path')}"

@@ -4,7 +4,8 @@ A source whose coordinates are in another CRS than the one it declares (the Mila
 metres, relabelled EPSG:4326 or EPSG:3857) reads without error but lands far from the map, and the
 layer it gives is zero everywhere: a map that says "safe everywhere". So every source's coverage,
 the share of the map's cells whose centre holds data of the source, is measured, stored in the
-map's statistics, and a source that covers no cell is refused.
+map's statistics, and a source that covers no cell is refused. A census or raster *file* must also hold
+the whole area inside its extent (:func:`require_cover`): beyond its edge it knows no one.
 """
 
 from __future__ import annotations
@@ -21,7 +22,14 @@ from app.navigator.maps.formats.osm import OsmFeatures
 from app.navigator.maps.formats.population import CensusGrid, Raster
 from app.riskmap.geometry import MapGeometry
 
-__all__ = ["census_coverage", "osm_coverage", "raster_coverage", "require_overlap"]
+__all__ = [
+    "census_coverage",
+    "extent_coverage",
+    "osm_coverage",
+    "raster_coverage",
+    "require_cover",
+    "require_overlap",
+]
 
 CRS84 = pyproj.CRS.from_user_input("OGC:CRS84")
 
@@ -124,6 +132,75 @@ def source_bounds(source: CensusGrid | Raster | OsmFeatures) -> tuple[tuple[floa
     return _osm_bounds(source), CRS84
 
 
+def extent_coverage(geometry: MapGeometry, source: CensusGrid | Raster) -> float:
+    """Share of the map's cells whose centre lies inside the extent of a census grid or raster file (0 to 1).
+
+    The extent is the bounding box of the grid's cells or the raster's pixels, in the file's own CRS: a
+    cell inside it without data (a nodata pixel, a gap between census cells) is the file's statement about
+    that place; a cell outside it is a place the file says nothing about.
+
+    Examples
+    --------
+    >>> g = MapGeometry(rows=2, cols=2, cell_size_m=10.0, anchor_lat_deg=45.0, anchor_lon_deg=9.0)
+    >>> east_half = shapely.box(9.0, 44.9, 9.1, 45.1)
+    >>> extent_coverage(g, CensusGrid(np.array([east_half]), np.array([5.0]), CRS84))
+    0.5
+    >>> extent_coverage(g, CensusGrid(np.array([], dtype=object), np.array([]), CRS84))  # empty grid
+    0.0
+    """
+    bounds, crs = source_bounds(source)
+    if bounds is None:
+        return 0.0
+    x, y = _centres_in(geometry, crs)
+    with np.errstate(invalid="ignore"):
+        inside = (x >= bounds[0]) & (x <= bounds[2]) & (y >= bounds[1]) & (y <= bounds[3])
+    return float(np.count_nonzero(inside)) / (geometry.rows * geometry.cols)
+
+
+def _area_bounds(geometry: MapGeometry) -> str:
+    w, s, e, n = geometry.bounds_enu_m
+    lon0, lat0, lon1, lat1 = geometry.wgs84_bounds()
+    return (
+        f"the area's is E {w:.0f}..{e:.0f} m, N {s:.0f}..{n:.0f} m "
+        f"(lon {lon0:.5f}..{lon1:.5f}, lat {lat0:.5f}..{lat1:.5f})"
+    )
+
+
+def require_cover(
+    geometry: MapGeometry, source: CensusGrid | Raster, coverage: float, *, field: str, label: str
+) -> None:
+    """Raise :class:`SourceOutsideAreaError` unless the file's extent holds every cell of the map.
+
+    ``coverage`` is :func:`extent_coverage`. A census or raster file that covers only part of the area
+    would give a layer of zero people beyond its edge — a map that says "safe" where nothing is known —
+    so a job with such a file fails, naming the file's extent and the area's (in the map's CRS and in
+    WGS84) and how much of the area lies outside the file. A file that covers none of it is refused by
+    :func:`require_overlap`'s reason (the usual cause: a wrong declared CRS).
+
+    Examples
+    --------
+    >>> g = MapGeometry(rows=2, cols=2, cell_size_m=10.0, anchor_lat_deg=45.0, anchor_lon_deg=9.0)
+    >>> half = CensusGrid(np.array([shapely.box(9.0, 44.9, 9.1, 45.1)]), np.ones(1), CRS84)
+    >>> require_cover(g, half, 0.5, field="sources.population", label="census x.geojson")
+    Traceback (most recent call last):
+    ...
+    app.navigator.maps.formats.exceptions.SourceOutsideAreaError: sources.population: census x.geojson ...
+    >>> require_cover(g, half, 1.0, field="sources.population", label="census x.geojson")  # covers all
+    """
+    if coverage >= 1.0:
+        return
+    if coverage <= 0.0:
+        require_overlap(geometry, source, 0.0, field=field, label=label)
+    bounds, crs = source_bounds(source)
+    assert bounds is not None  # coverage > 0
+    raise SourceOutsideAreaError(
+        field,
+        f"{label} does not cover the requested area ({100.0 * (1.0 - coverage):.0f} % of its cells lie "
+        f"outside the file): {_extent_in_map(geometry, bounds, crs)}; {_area_bounds(geometry)}. "
+        "Request an area inside the file's extent, or use a file that covers the whole area.",
+    )
+
+
 def _fmt(v: float) -> str:
     return f"{v:.6g}"
 
@@ -169,12 +246,7 @@ def require_overlap(
     if coverage > 0.0:
         return
     bounds, crs = source_bounds(source)
-    w, s, e, n = geometry.bounds_enu_m
-    lon0, lat0, lon1, lat1 = geometry.wgs84_bounds()
-    area = (
-        f"the area's is E {w:.0f}..{e:.0f} m, N {s:.0f}..{n:.0f} m "
-        f"(lon {lon0:.5f}..{lon1:.5f}, lat {lat0:.5f}..{lat1:.5f})"
-    )
+    area = _area_bounds(geometry)
     extent = "it holds no features" if bounds is None else _extent_in_map(geometry, bounds, crs)
     raise SourceOutsideAreaError(
         field,

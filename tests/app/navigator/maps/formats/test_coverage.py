@@ -102,3 +102,30 @@ def test_osm_extent(milan: MapGeometry) -> None:
         require_overlap(milan, helsinki, 0.0, field="sources.buildings", label="OSM helsinki")
     with pytest.raises(SourceOutsideAreaError, match="it holds no features"):
         require_overlap(milan, OsmFeatures(), 0.0, field="sources.buildings", label="OSM empty")
+
+
+def test_a_file_must_hold_the_whole_area_in_its_extent(milan: MapGeometry) -> None:
+    from app.navigator.maps.formats.coverage import extent_coverage, require_cover
+
+    crs = parse_crs("OGC:CRS84")
+    lon_mid = (MILAN[0] + MILAN[2]) / 2
+    west = CensusGrid(np.array([shapely.box(MILAN[0] - 0.01, MILAN[1] - 0.01, lon_mid, MILAN[3] + 0.01)]),
+                      np.array([100.0]), crs)
+    share = extent_coverage(milan, west)
+    assert share == census_coverage(milan, west)  # one cell: its extent is the cell
+    with pytest.raises(SourceOutsideAreaError) as err:
+        require_cover(milan, west, share, field="sources.population", label="census west.geojson")
+    reason = err.value.reason
+    head = f"census west.geojson does not cover the requested area ({100 * (1 - share):.0f} % of its cells"
+    assert reason.startswith(head)
+    assert "its extent in the map's CRS is E " in reason and "the area's is E -160..160 m" in reason
+    # a nodata pixel inside the extent is the file's own word about that place: accepted
+    t = (0.02, 0.0, MILAN[0] - 0.01, 0.0, -0.02, MILAN[3] + 0.01)
+    holey = Raster(np.array([[-9.0]]), t, crs, -9.0)
+    assert raster_coverage(milan, holey) == 0.0 and extent_coverage(milan, holey) == 1.0
+    require_cover(milan, holey, 1.0, field="sources.population", label="raster")
+    # none of it: the reason of require_overlap (the wrong-CRS hint)
+    far = CensusGrid(np.array([shapely.box(20.0, 50.0, 20.1, 50.1)]), np.ones(1), crs)
+    assert extent_coverage(milan, far) == 0.0
+    with pytest.raises(SourceOutsideAreaError, match="does not overlap the requested area"):
+        require_cover(milan, far, 0.0, field="sources.population", label="census far")
