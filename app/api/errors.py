@@ -91,12 +91,14 @@ from app.riskmap.exceptions import (
 
 __all__ = [
     "DOMAIN_ERRORS",
+    "ERROR_SCHEMA_REF",
     "EXCEPTION_HANDLERS",
     "ApiError",
     "ErrorDetail",
     "ErrorPublic",
     "error_responses",
     "http_error_response",
+    "openapi_error_responses",
 ]
 
 log = logging.getLogger(__name__)
@@ -397,10 +399,26 @@ _DESCRIPTIONS = {
     403: "The token's role may not do this",
     404: "No such resource",
     409: "The resource's state does not allow this now",
+    413: "The request body is larger than the API reads (`CLOUDNAV_API_MAX_BODY_BYTES`, or "
+         "`CLOUDNAV_API_MAX_UPLOAD_BYTES` under `/api/v1/riskmaps`)",
     422: "Invalid request: `error.field` names the failing field, `error.reason` says why",
+    429: "Too many requests that change something with this token (`rate_limited`): wait `Retry-After` "
+         "seconds",
     502: "The agent accepted the command but it failed",
-    503: "A service the request needs is not available",
+    503: "A service the request needs is not available (`broker_unavailable`: the job queue, with "
+         "`Retry-After`)",
     504: "No answer in time",
+}
+
+_RETRY_AFTER = {"description": "whole seconds to wait before trying again", "schema": {"type": "integer",
+                                                                                     "minimum": 1}}
+
+#: the headers an error status is declared with
+_HEADERS: dict[int, dict[str, dict[str, Any]]] = {
+    401: {"WWW-Authenticate": {"description": "`Bearer`", "schema": {"type": "string"}}},
+    429: {"Retry-After": {**_RETRY_AFTER, "required": True}},
+    503: {"Retry-After": {**_RETRY_AFTER, "description": "whole seconds to wait before trying again (sent "
+                                                         "with `broker_unavailable`)"}},
 }
 
 
@@ -409,9 +427,23 @@ def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     out: dict[int | str, dict[str, Any]] = {}
     for s in statuses:
         entry: dict[str, Any] = {"model": ErrorPublic, "description": _DESCRIPTIONS[s]}
-        if s == 401:
-            entry["headers"] = {
-                "WWW-Authenticate": {"description": "`Bearer`", "schema": {"type": "string"}}
-            }
+        if s in _HEADERS:
+            entry["headers"] = _HEADERS[s]
         out[s] = entry
+    return out
+
+
+ERROR_SCHEMA_REF = "#/components/schemas/ErrorPublic"
+
+
+def openapi_error_responses(*statuses: int) -> dict[str, dict[str, Any]]:
+    """The same entries as :func:`error_responses`, as they are in the OpenAPI document (for the statuses
+    the app declares on every route they apply to after the routes are built, :mod:`app.api.main`)."""
+    out: dict[str, dict[str, Any]] = {}
+    for s in statuses:
+        entry: dict[str, Any] = {"description": _DESCRIPTIONS[s],
+                                 "content": {"application/json": {"schema": {"$ref": ERROR_SCHEMA_REF}}}}
+        if s in _HEADERS:
+            entry["headers"] = _HEADERS[s]
+        out[str(s)] = entry
     return out

@@ -6,24 +6,36 @@ merges them at ``include_router``); every error body comes from :data:`app.api.e
 ``/docs`` is Swagger UI from ``web/static/vendor/swagger-ui`` (no CDN, no inline script: it starts from
 ``web/static/swagger-init.js``), and ReDoc is off; :mod:`app.api.middleware` adds the body limit and the
 security headers (the Content-Security-Policy) to every response.
+
+The statuses that come from the app's own mechanisms rather than from a route are declared by the app on
+every route they apply to (:func:`declare_app_errors`, when the OpenAPI document is built): 429
+``rate_limited`` with ``Retry-After`` on every authenticated mutating route under ``/api/v1``
+(:mod:`app.api.ratelimit`), 413 on every route that takes a body (:class:`~app.api.middleware.BodyLimit`).
+A route declares its own (``error_responses``), such as 503 ``broker_unavailable`` with ``Retry-After`` on
+the routes that hand jobs to the workers.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterator, Sequence
 from contextlib import asynccontextmanager
 from html import escape
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import BaseRoute
 
 from app.api.auth import Role, hash_token, issue_token
-from app.api.errors import EXCEPTION_HANDLERS
+from app.api.deps import current_principal
+from app.api.errors import EXCEPTION_HANDLERS, openapi_error_responses
 from app.api.metrics import Metrics
 from app.api.middleware import BodyLimit, SecurityHeaders
-from app.api.routes import agents, fleet, missions, plans, riskmaps, robot_nav, system
+from app.api.ratelimit import MUTATING
+from app.api.routes import agents, camera, fleet, missions, plans, riskmaps, robot_nav, system
 from app.fleet.service import FleetService
 from app.resources import web_dir
 from app.settings import Settings
@@ -39,7 +51,7 @@ PAGES = ("dashboard", "riskmap", "plans", "robots", "missions")
 
 #: Every router of the API, in the order of the OpenAPI document.
 ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.router, missions.router,
-           robot_nav.router)
+           robot_nav.router, camera.router)
 
 #: Swagger UI's assets, served by the ``/static`` mount (``web/static/vendor/swagger-ui``, with its licence).
 SWAGGER_UI = "/static/vendor/swagger-ui"
@@ -62,6 +74,50 @@ DOCS_PAGE = """<!DOCTYPE html>
 </body>
 </html>
 """
+
+
+def api_routes(routes: Sequence[BaseRoute]) -> Iterator[APIRoute]:
+    """Every :class:`APIRoute` of a route table, the included routers opened (FastAPI keeps them as
+    branches of ``app.routes``)."""
+    for route in routes:
+        inner = getattr(route, "original_router", None)
+        if inner is not None:
+            yield from api_routes(inner.routes)
+        elif isinstance(route, APIRoute):
+            yield route
+
+
+def _authenticated(route: APIRoute) -> bool:
+    stack = list(route.dependant.dependencies)
+    while stack:
+        d = stack.pop()
+        if d.call is current_principal:
+            return True
+        stack.extend(d.dependencies)
+    return False
+
+
+def declare_app_errors(doc: dict[str, Any], routes: Sequence[BaseRoute]) -> dict[str, Any]:
+    """Add to ``doc`` (in place) the statuses the app answers on routes that do not raise them themselves:
+    429 (``Retry-After``) on every authenticated POST/PUT/PATCH/DELETE under ``/api/v1`` (counted by the
+    rate limit in :func:`app.api.deps.current_principal`), 413 on every route that takes a body."""
+    too_many, too_large = openapi_error_responses(429), openapi_error_responses(413)
+    for route in api_routes(routes):
+        if not route.include_in_schema:
+            continue
+        for method in route.methods:
+            op = doc.get("paths", {}).get(route.path_format, {}).get(method.lower())
+            if op is None:
+                continue
+            responses = op.setdefault("responses", {})
+            if method in MUTATING and route.path_format.startswith("/api/v1/") and _authenticated(route):
+                for status, entry in too_many.items():
+                    responses.setdefault(status, entry)
+            if route.body_field is not None:
+                for status, entry in too_large.items():
+                    responses.setdefault(status, entry)
+            op["responses"] = dict(sorted(responses.items()))
+    return doc
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -116,6 +172,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     for router in ROUTERS:
         app.include_router(router)
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = declare_app_errors(FastAPI.openapi(app), app.routes)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     app.add_middleware(BodyLimit, max_bytes=settings.api.max_body_bytes,
                        max_upload_bytes=settings.api.max_upload_bytes)
     app.add_middleware(SecurityHeaders)  # outermost: a 413 of the body limit carries the headers too

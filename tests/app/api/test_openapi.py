@@ -96,3 +96,66 @@ def test_bodies_are_typed_unions_a_client_can_generate(app):
     assert "density_ppl_per_m2" in schemas["UniformPopulation"]["required"]
     assert "altitude_m" in schemas["TakeoffParams"]["required"]
     assert "params" in schemas["UavTakeoff"]["required"]
+
+
+#: the routes that hand a job to the workers (``BrokerDep``, or the Coordination Manager's queue): 503
+#: ``broker_unavailable`` with ``Retry-After`` when the queue cannot take it
+JOB_ROUTES = {("post", "/api/v1/plans"), ("post", "/api/v1/plans/{plan_id}/repair"),
+              ("post", "/api/v1/riskmaps"), ("put", "/api/v1/riskmaps/{job_id}/population"),
+              ("post", "/api/v1/missions")}
+
+
+def _named(dependant, name: str) -> bool:
+    return getattr(dependant.call, "__name__", None) == name
+
+
+def _error_with_retry_after(resp: dict, required: bool) -> list[str]:
+    out = []
+    if resp.get("content", {}).get("application/json", {}).get("schema", {}).get("$ref") != ERROR_REF:
+        out.append("not the error body")
+    header = resp.get("headers", {}).get("Retry-After")
+    if header is None:
+        out.append("no Retry-After header")
+    elif header["schema"].get("type") != "integer" or bool(header.get("required")) != required:
+        out.append(f"Retry-After declared as {header}")
+    return out
+
+
+def test_rate_limit_body_limit_and_broker_outage_are_declared_where_they_apply(app):
+    routes = _routes()
+    problems = []
+    for method, path, op in _operations(app):
+        where, responses = f"{method.upper()} {path}", op["responses"]
+        route = routes[(method, path)]
+        authenticated = any(_named(d, "current_principal") for d in _walk(route.dependant))
+        if method in ("post", "put", "patch", "delete") and path.startswith("/api/v1/") and authenticated:
+            if "429" not in responses:
+                problems.append(f"{where}: rate-limited but no 429")
+            else:
+                problems += [f"{where}: 429 {p}" for p in _error_with_retry_after(responses["429"], True)]
+        if "requestBody" in op:
+            schema = responses.get("413", {}).get("content", {}).get("application/json", {}).get("schema", {})
+            if schema.get("$ref") != ERROR_REF:
+                problems.append(f"{where}: takes a body but no 413 with the error body")
+        elif "413" in responses:
+            problems.append(f"{where}: 413 declared but no body")
+        if method == "get" and "429" in responses:
+            problems.append(f"{where}: a read is not rate-limited, yet 429 is declared")
+        uses_broker = any(_named(d, "get_broker") for d in _walk(route.dependant))
+        if (method, path) in JOB_ROUTES or (uses_broker and method != "get"):
+            if "503" not in responses:
+                problems.append(f"{where}: hands a job to the workers but no 503")
+            else:
+                problems += [f"{where}: 503 {p}" for p in _error_with_retry_after(responses["503"], False)]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_429_and_503_answers_carry_the_declared_retry_after(client):
+    """What is declared is what is answered (the answers themselves: test_ratelimit, test_broker_outage)."""
+    from app.api.deps import BrokerUnavailable
+    from app.api.errors import http_error_response
+    from app.api.ratelimit import RateLimited
+
+    for exc in (RateLimited(7, 120, 30), BrokerUnavailable("ConnectionError")):
+        r = http_error_response(exc)
+        assert int(r.headers["Retry-After"]) >= 1
