@@ -2,7 +2,7 @@
 simulated robot agent on the G4S office map. An operator's Stop holds the robot: an automatic client's goal
 (a ``service`` token, as the demo errands of ``cloudnav up`` have) is refused with 409 ``operator_hold`` and
 the robot stays where it is; after the operator's release the same automatic goal is accepted and the robot
-drives off."""
+drives off. The dashboard and the /robots/ page show the hold; the page's Release button releases it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import time
 import pytest
 
 from cloudnav.demo_robots import OFFICE_ERRANDS
-from tests.integration.conftest import System, wait_until
+from tests.integration.conftest import TOKEN, System, wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 
@@ -54,7 +54,7 @@ def small_system(tmp_path, redis_url, datasets):
         s.shutdown()
 
 
-def test_operator_stop_holds_the_robot_against_automatic_goals_until_released(small_system):
+def test_operator_stop_holds_the_robot_against_automatic_goals_until_released(small_system, page):
     s = small_system
     r = s.http.post("/api/v1/tokens", json={"name": "errands (automatic)", "role": "service"})
     assert r.status_code == 201, r.text
@@ -80,8 +80,17 @@ def test_operator_stop_holds_the_robot_against_automatic_goals_until_released(sm
     nav = s.http.get(f"/api/v1/robots/{RID}/nav").json()
     assert (nav.get("goal") or {}).get("action") != "goal"  # no goal ever reached the navigator
 
-    r = s.http.post(f"/api/v1/robots/{RID}/release")
-    assert r.status_code == 200 and r.json()["released"]["command"] == "stop"
+    page.goto(f"{s.base_url}/dashboard/#token={TOKEN}")  # the dashboard shows the hold of the selected robot
+    page.locator(f'tr[data-agent="robot/{RID}"]').click()
+    page.get_by_test_id("hold").wait_for(state="visible", timeout=10_000)
+    assert "held by bootstrap operator" in page.locator("#hold-text").text_content()
+    page.goto(f"{s.base_url}/robots/?robot={RID}#token={TOKEN}")  # the operator's page shows the hold
+    pill = page.get_by_test_id("hold")
+    pill.wait_for(state="visible", timeout=10_000)
+    assert "held by bootstrap operator" in pill.text_content() and "(stop)" in pill.text_content()
+    page.get_by_test_id("release").click()  # and releases it
+    pill.wait_for(state="hidden", timeout=10_000)
+    assert page.get_by_test_id("robot-map").get_attribute("data-last-release-status") == "200"
     assert s.agent("robot", RID)["hold"] is None
     r = s.http.post(f"/api/v1/robots/{RID}/goal", json=goal, headers=auto)
     assert r.status_code == 202, r.text

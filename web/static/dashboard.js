@@ -23,9 +23,12 @@ function handle(msg) {
     msg.agents.forEach(upsert);
   } else if (msg.type === "event") {
     addAlert(msg.event);
+    const ev = msg.event;  // a retired agent leaves the registry: no delta says so
+    if (ev.name === "agent.retired" && ev.data) state.agents.delete(keyOf({ kind: ev.data.kind, id: ev.source_id }));
   }
   renderTable();
   renderBanner();
+  if (state.selected) renderHold(state.agents.get(state.selected));
 }
 
 function position(a) {
@@ -61,6 +64,7 @@ function modeText(a) {
   } else if (t.stop_reason) {
     parts.push(`stopped: ${t.stop_reason}`);
   }
+  if (a.hold) parts.push(`held by ${a.hold.holder}`);
   return parts.join(" · ");
 }
 
@@ -132,8 +136,32 @@ function select(k) {
   $("selected").textContent = a.id;
   $("uav-commands").hidden = a.kind !== "uav";
   $("robot-commands").hidden = a.kind !== "robot";
+  renderHold(a);
   renderTable();
 }
+
+// an operator's command holds the agent: automatic missions and goals are refused until it is released
+function renderHold(a) {
+  const h = a && a.hold;
+  $("hold").hidden = !h;
+  $("hold-text").textContent = h
+    ? `held by ${h.holder} since ${new Date(h.since_unix_s * 1000).toLocaleTimeString()} (${h.command}): automatic missions and goals refused `
+    : "";
+}
+
+async function release() {
+  const a = state.agents.get(state.selected);
+  if (!a) return;
+  const path = a.kind === "uav" ? `vehicles/${encodeURIComponent(a.id)}` : `robots/${encodeURIComponent(a.id)}`;
+  const out = $("command-result");
+  try {
+    const r = await api(`/api/v1/${path}/release`, { method: "POST" });
+    out.textContent = r.ok ? "released: automatic missions and goals may resume" : `release: ${r.status} ${detail(await r.json())}`;
+  } catch (e) {
+    out.textContent = `release: ${e.message || e}`;
+  }
+}
+$("release").addEventListener("click", () => release());
 
 async function command(name) {
   const a = state.agents.get(state.selected);
@@ -155,7 +183,7 @@ async function command(name) {
   }
 }
 
-document.querySelectorAll("#commands button").forEach((b) => b.addEventListener("click", () => command(b.dataset.cmd)));
+document.querySelectorAll("#commands button[data-cmd]").forEach((b) => b.addEventListener("click", () => command(b.dataset.cmd)));
 
 // --------------------------------------------------------------------- map
 const COLORS = { connected: "#37c871", degraded: "#f0b429", disconnected: "#ef4e4e" };

@@ -1,5 +1,6 @@
 // CloudNav robots view: each robot on its map with the scan, the people it sees, the cloud's path and the
-// controller's predicted trajectory. Click the map to send a goal; Stop cancels it. No external libraries.
+// controller's predicted trajectory. Click the map to send a goal; Stop cancels it. A goal or Stop of an operator
+// holds the robot (automatic goals, such as the demo errands, are refused) until Release. No external libraries.
 // Every string from the robot, the navigator or the API is written as text, never parsed as HTML.
 import { $, api, boot, detail, el, showStreamState, stream } from "/static/common.js";
 
@@ -210,12 +211,40 @@ async function sendGoal(x, y) {
     method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
   if (r.status === 202) banner(""); else banner(`goal refused (${r.status}): ${detail(await r.json())}`, "warn");
   canvas.dataset.lastGoalStatus = String(r.status);
+  refreshHold();
 }
 async function sendStop() {
   const r = await api(`/api/v1/robots/${encodeURIComponent(st.robot)}/stop`, { method: "POST" });
   if (r.status !== 202) banner(`stop refused (${r.status}): ${detail(await r.json())}`, "warn");
   canvas.dataset.lastStopStatus = String(r.status);
+  refreshHold();
 }
+
+// ------------------------------------------------------------------- the operator hold (REST, every 3 s)
+function showHold(hold) {
+  const pill = $("hold"), btn = $("release");
+  pill.hidden = btn.hidden = !hold;
+  pill.textContent = hold
+    ? `held by ${hold.holder} since ${new Date(hold.since_unix_s * 1000).toLocaleTimeString()} (${hold.command}): automatic goals refused`
+    : "";
+  canvas.dataset.hold = hold ? hold.holder : "";
+}
+async function refreshHold() {
+  if (!st.robot) return;
+  const id = st.robot;
+  try {
+    const r = await api(`/api/v1/robots/${encodeURIComponent(id)}`);
+    if (r.ok && id === st.robot) showHold((await r.json()).hold || null);
+  } catch (e) { /* the next refresh tries again */ }
+}
+async function sendRelease() {
+  const r = await api(`/api/v1/robots/${encodeURIComponent(st.robot)}/release`, { method: "POST" });
+  if (r.status !== 200) banner(`release refused (${r.status}): ${detail(await r.json())}`, "warn");
+  else banner("");
+  canvas.dataset.lastReleaseStatus = String(r.status);
+  refreshHold();
+}
+setInterval(refreshHold, 3000);
 
 const failed = (what) => (e) => { if (e.name !== "AuthError") banner(`${what} not sent: ${e.message || e}`, "warn"); };
 canvas.addEventListener("click", (e) => {
@@ -235,12 +264,13 @@ canvas.addEventListener("wheel", (e) => {
   scheduleDraw();
 }, { passive: false });
 $("stop").addEventListener("click", () => { if (st.robot) sendStop().catch(failed("stop")); });
+$("release").addEventListener("click", () => { if (st.robot) sendRelease().catch(failed("release")); });
 $("robot-select").addEventListener("change", (e) => selectRobot(e.target.value));
 
 function selectRobot(id) {
   st.robot = id; st.nav = {}; st.events = []; st.map = null; st.mapImage = null; st.mapId = null; st.view = null;
   const u = new URL(location.href); u.searchParams.set("robot", id); history.replaceState(null, "", u.pathname + u.search);
-  connect(); draw();
+  showHold(null); connect(); draw(); refreshHold();
 }
 let startTimer = null;
 async function start() {
