@@ -194,6 +194,7 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
 
     driver: Any
     navigator = None
+    camera = None
     if args.map:
         import numpy as np
 
@@ -214,6 +215,15 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
         if disc_hits_cells(world.grid, x, y, world.robot_radius_m, unknown_is_obstacle=True):
             raise CliError(f"--pose {args.pose}: the robot is not in free space of {map_path.name}")
         driver = WorldDriver(world, speedup=args.speedup)
+        if args.camera_rate > 0:
+            from sim.camera import SimCamera
+            from sim.robot.camera import CameraConfig
+
+            try:
+                cw, ch = (int(v) for v in args.camera_size.lower().split("x"))
+                camera = SimCamera(driver, CameraConfig(width_px=cw, height_px=ch))
+            except ValueError as exc:
+                raise CliError(f"--camera-size {args.camera_size}: WIDTHxHEIGHT, 8-4096 px ({exc})") from None
         navigator = PathNavigator(NavigationParams(planner=LocalPlannerKind(args.local_planner)),
                                   np.random.default_rng(args.seed))
     else:
@@ -228,6 +238,8 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
         sensors=driver if navigator is not None else None,
         navigator=navigator,
         dock_pose=(dock[0], dock[1], dock[2]) if dock else None,
+        camera=camera,
+        camera_rate_hz=args.camera_rate if args.camera_rate > 0 else 4.0,
     )
     agent.warm_up()
     if args.patrol:
@@ -574,6 +586,9 @@ def build_parser() -> argparse.ArgumentParser:
     ar.add_argument("--local-planner", default="pfmpepc", choices=["pfmpepc", "vfh", "follower"])
     ar.add_argument("--dock", default=None, help="dock pose x,y,theta (m, m, rad) for the dock command")
     ar.add_argument("--speedup", type=float, default=1.0, help="with --map: world seconds per wall second")
+    ar.add_argument("--camera-rate", type=float, default=4.0,
+                    help="with --map: simulated camera frames per second (0: no camera)")
+    ar.add_argument("--camera-size", default="320x240", help="with --map: camera image WIDTHxHEIGHT px")
     _add_link_args(ar)
     ar.set_defaults(func=cmd_agent_robot)
 

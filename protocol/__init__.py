@@ -4,6 +4,7 @@ Zenoh key expressions (:mod:`protocol.keys`), versioned pydantic payloads (:mod:
 and the connection-diagnostic rules both ends apply (:mod:`protocol.link`). Imports pydantic only.
 """
 
+from protocol.camera import CameraFrameHeader, camera_key, camera_pattern
 from protocol.keys import (
     AGENT_KINDS,
     PREFIX,
@@ -30,6 +31,7 @@ from protocol.messages import (
     Ping,
     Pong,
     RobotCommand,
+    RobotServiceCommand,
     RobotTelemetry,
     Severity,
     UavCommand,
@@ -54,6 +56,7 @@ __all__ = [
     "PREFIX",
     "SCHEMA_VERSION",
     "AgentKind",
+    "CameraFrameHeader",
     "CommandAck",
     "CommandRequest",
     "CommandResult",
@@ -71,6 +74,7 @@ __all__ = [
     "RobotControl",
     "RobotPath",
     "RobotScan",
+    "RobotServiceCommand",
     "RobotTelemetry",
     "Severity",
     "TrackedPerson",
@@ -78,6 +82,8 @@ __all__ = [
     "UavTelemetry",
     "alive_key",
     "alive_pattern",
+    "camera_key",
+    "camera_pattern",
     "command_key",
     "decode",
     "encode",

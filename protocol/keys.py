@@ -8,6 +8,9 @@ Layout (``{kind}`` is ``uav`` or ``robot``; ``{id}`` matches ``[A-Za-z0-9_-]{1,6
     cloudnav/v1/alive/{kind}/{id}            liveliness token declared by the agent
     cloudnav/v1/link/{kind}/{id}/{dir}/{msg} connection diagnostic, dir "up" (agent->cloud) or
                                              "down" (cloud->agent), msg "ping" or "pong"
+
+Robot topics (scan, control, path, nav: :mod:`protocol.robot`; camera frames: :mod:`protocol.camera`) sit
+under ``cloudnav/v1/robot/{id}/`` too.
 """
 
 from __future__ import annotations

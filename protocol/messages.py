@@ -174,6 +174,14 @@ class RobotCommand(enum.StrEnum):
     DOCK = "dock"  # params: x_m, y_m, theta_rad (the dock pose; optional when the agent was given one)
 
 
+class RobotServiceCommand(enum.StrEnum):
+    """Commands a ground-robot agent accepts for the service applications (Virgil's guide device, §9.3.1);
+    sent by their routes, not by the generic ``POST /robots/{id}/commands``."""
+
+    SET_POSE = "set_pose"  # params: x_m, y_m, theta_rad (re-initialise the localisation: the initial pose)
+    CAMERA = "camera"  # params: pan_rad, tilt_rad (point the pan/tilt camera)
+
+
 class CommandRequest(Payload):
     """A command sent by the cloud as the payload of a Zenoh query to the agent's ``cmd`` key."""
 

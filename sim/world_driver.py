@@ -160,6 +160,16 @@ class WorldDriver:
         with self._lock:
             self.world.base.command(0.0, 0.0)
 
+    def set_pose_estimate(self, x_m: float, y_m: float, theta_rad: float) -> None:
+        """Re-initialise the localisation at this pose (the truth stays: an operator's *initial pose*)."""
+        w = self.world
+        with self._lock:
+            w.localisation.reset(Pose2D(float(x_m), float(y_m), float(theta_rad)), w.base.odom_pose, w.time_s)
+            o = self._obs
+            self._obs = RobotObservation(o.time_s, o.scan, w.localisation.estimate, o.odom_pose, o.velocity,
+                                         o.true_pose, o.people, o.collided_wall, o.collided_people_ids,
+                                         o.min_person_distance_m)
+
     # ---------------------------------------------------------------- sensors
     def latest_scan(self) -> ScanReading:
         """The last scan and the pose estimate it goes with."""

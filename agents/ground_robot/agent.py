@@ -12,6 +12,11 @@ follows the newest global path the cloud sends on ``robot_key(id, "path")`` with
 the planner is blocked, stops when the nearest scan return ahead is closer than the safety distance,
 docks to a dock pose on ``dock``, and publishes its state (``RobotControl``) and a decimated scan
 (``RobotScan``) at ~5 Hz.
+
+With a camera (:class:`~agents.ground_robot.camera.Camera`) it streams JPEG frames on
+``camera_key(id)`` at ``camera_rate_hz`` (:class:`~agents.ground_robot.camera.CameraStreamer`); ``camera``
+points it (``RobotServiceCommand.CAMERA``) and ``set_pose`` re-initialises the localisation of a driver that
+offers ``set_pose_estimate(x_m, y_m, theta_rad)`` (the guide's *initial pose*, §9.3.1).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import numpy as np
 import zenoh
 
 from agents.common import AgentLink, AgentLinkConfig
+from agents.ground_robot.camera import Camera, CameraStreamer
 from agents.ground_robot.docking import DockingController, DockingParams, DockPhase
 from agents.ground_robot.driver import BaseDriver
 from agents.ground_robot.follower import NavState, NavStep, PathNavigator
@@ -47,6 +53,7 @@ from protocol import (
     CommandResult,
     LinkState,
     RobotCommand,
+    RobotServiceCommand,
     RobotTelemetry,
     decode,
     robot_key,
@@ -116,6 +123,16 @@ class RobotLink(AgentLink):
         """Publish a payload on ``key`` (dropped while there is no session)."""
         self._put(key, message)
 
+    def put_bytes(self, key: str, payload: bytes, attachment: bytes) -> None:
+        """Publish raw bytes with an attachment (camera frames; dropped while there is no session)."""
+        session = self._session
+        if session is None:
+            return
+        try:
+            session.put(key, payload, attachment=attachment)
+        except Exception as exc:  # a session closing under us: the keeper reopens it
+            log.debug("put on %s failed: %s", key, exc)
+
 
 class RobotAgent:
     """One robot's agent.
@@ -146,6 +163,8 @@ class RobotAgent:
         recovery: RecoveryParams = RecoveryParams(),
         robot_radius_m: float = 0.25,
         people_range_m: float = 5.5,
+        camera: Camera | None = None,
+        camera_rate_hz: float = 4.0,
     ) -> None:
         self.robot_id = robot_id
         self.driver = driver
@@ -182,6 +201,8 @@ class RobotAgent:
             link_config, on_path=self.handle_path_bytes, on_command=self.handle_command,
             on_link_change=self._on_link_change, clock=clock,
         )
+        self.camera = (CameraStreamer(robot_id, camera, self.link.put_bytes, camera_rate_hz)
+                       if camera is not None else None)
 
     # ------------------------------------------------------------------- paths
     def handle_path_bytes(self, data: bytes) -> None:
@@ -231,6 +252,8 @@ class RobotAgent:
 
         if request.name == DOCK_COMMAND:
             return self._dock_command(request, ack)
+        if request.name in {c.value for c in RobotServiceCommand}:
+            return self._service_command(RobotServiceCommand(request.name), request.params, ack)
         try:
             name = RobotCommand(request.name)
         except ValueError:
@@ -299,6 +322,32 @@ class RobotAgent:
             self.docking.start(pose)
             self._source = VelocitySource.DOCKING
         return ack(CommandResult.ACCEPTED, "dock accepted")
+
+    def _service_command(self, name: RobotServiceCommand, p: dict[str, Any],
+                         ack: Callable[..., CommandAck]) -> CommandAck:
+        try:
+            if name is RobotServiceCommand.CAMERA:
+                if self.camera is None:
+                    return ack(CommandResult.UNSUPPORTED, "this robot has no camera")
+                pan, tilt = self.camera.point(_number(p, "pan_rad", -math.pi, math.pi, default=0.0),
+                                              _number(p, "tilt_rad", -math.pi / 2, math.pi / 2, default=0.0))
+                return ack(CommandResult.ACCEPTED, f"camera pan {pan:.3f} rad, tilt {tilt:.3f} rad")
+            set_pose = getattr(self.driver, "set_pose_estimate", None)
+            if set_pose is None:
+                return ack(CommandResult.UNSUPPORTED, "this robot's driver cannot set the pose estimate")
+            x, y = _number(p, "x_m", -1e4, 1e4), _number(p, "y_m", -1e4, 1e4)
+            th = _number(p, "theta_rad", -2 * math.pi, 2 * math.pi, default=0.0)
+        except ValueError as exc:
+            return ack(CommandResult.INVALID, str(exc))
+        with self._lock:  # a new pose: the old path and goal no longer fit it
+            self._source = VelocitySource.IDLE
+            self._waypoints = []
+            self._drop_path()
+        self.driver.command_velocity(0.0, 0.0)
+        set_pose(x, y, th)
+        self.link.event("robot.pose_set", f"pose estimate set to ({x:.2f}, {y:.2f}, {th:.2f})",
+                        x_m=x, y_m=y, theta_rad=th)
+        return ack(CommandResult.ACCEPTED, "set_pose accepted")
 
     def _on_link_change(self, old: LinkState, new: LinkState) -> None:
         severity = (
@@ -510,6 +559,8 @@ class RobotAgent:
     def run(self, stop: threading.Event) -> None:
         """Run the control loop and publish telemetry until ``stop`` is set; leaves the base stopped."""
         self.link.start()
+        if self.camera is not None:
+            self.camera.start()
         try:
             tick = 0
             next_t = self._clock()
@@ -527,6 +578,8 @@ class RobotAgent:
                 next_t += self.control_period_s
                 stop.wait(max(0.0, next_t - self._clock()))
         finally:
+            if self.camera is not None:
+                self.camera.stop()
             self.driver.command_velocity(0.0, 0.0)
             self.link.stop()
 

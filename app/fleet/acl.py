@@ -23,7 +23,7 @@ from typing import Any
 import zenoh
 
 from app.fleet.pki import CLOUD_CN, Enrolment, Pki
-from protocol import alive_key, command_key, event_key, link_key, robot_key, telemetry_key
+from protocol import alive_key, camera_key, command_key, event_key, link_key, robot_key, telemetry_key
 from protocol.keys import PREFIX
 
 __all__ = [
@@ -58,9 +58,9 @@ def is_tls(endpoint: str) -> bool:
 def agent_keys(kind: str, agent_id: str) -> dict[str, list[str]]:
     """The keys of one agent, by what it may do with them.
 
-    ``publish``: what it puts (telemetry, events, its pings and pongs; a robot's scans and controller
-    state); ``receive``: what it may subscribe to and be sent (the cloud's pings and pongs to it; a robot's
-    path); ``command``: its command queryable; ``presence``: its liveliness token.
+    ``publish``: what it puts (telemetry, events, its pings and pongs; a robot's scans, controller
+    state and camera frames); ``receive``: what it may subscribe to and be sent (the cloud's pings and
+    pongs to it; a robot's path); ``command``: its command queryable; ``presence``: its liveliness token.
 
     >>> agent_keys("uav", "u1")["command"]
     ['cloudnav/v1/uav/u1/cmd']
@@ -73,7 +73,7 @@ def agent_keys(kind: str, agent_id: str) -> dict[str, list[str]]:
     ]
     receive = [link_key(kind, agent_id, "down", "ping"), link_key(kind, agent_id, "down", "pong")]
     if kind == "robot":
-        publish += [robot_key(agent_id, "scan"), robot_key(agent_id, "control")]
+        publish += [robot_key(agent_id, "scan"), robot_key(agent_id, "control"), camera_key(agent_id)]
         receive += [robot_key(agent_id, "path")]
     return {
         "publish": publish,

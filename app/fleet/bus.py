@@ -318,6 +318,21 @@ class CloudBus:
             self._extra.append((key_expr, on_sample))
             self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
 
+    def subscribe_bytes(self, key_expr: str, callback: Callable[[str, bytes, bytes | None], None]) -> None:
+        """Call ``callback(key, payload, attachment)`` with the raw bytes of every sample on ``key_expr``
+        (binary topics such as camera frames: the callback validates them). Lives until :meth:`close`
+        (re-declared by :meth:`reload`)."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            att = sample.attachment
+            callback(str(sample.key_expr), bytes(sample.payload.to_bytes()),
+                     None if att is None else bytes(att.to_bytes()))
+
+        with self._lock:
+            if self._session is None:
+                raise BusError("zenoh session is not open")
+            self._extra.append((key_expr, on_sample))
+            self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
+
     def ping(self, kind: str, agent_id: str, seq: int, sent_mono_s: float) -> None:
         self._put(
             link_key(kind, agent_id, "down", "ping"),

@@ -55,6 +55,7 @@ def test_the_rules_name_only_the_agents_own_keys():
     assert rules["r1/publish"]["key_exprs"] == [
         "cloudnav/v1/robot/r1/telemetry", "cloudnav/v1/robot/r1/event", "cloudnav/v1/link/robot/r1/up/ping",
         "cloudnav/v1/link/robot/r1/up/pong", "cloudnav/v1/robot/r1/scan", "cloudnav/v1/robot/r1/control",
+        "cloudnav/v1/robot/r1/camera",
     ]
     assert rules["r1/publish"]["flows"] == ["ingress"] and rules["r1/publish"]["messages"] == ["put"]
     assert rules["r1/deliver"]["key_exprs"][-1] == "cloudnav/v1/robot/r1/path"  # the cloud's, not its own
@@ -130,6 +131,31 @@ def test_an_agent_cannot_send_another_robot_a_path(fleet: Fleet):
     time.sleep(0.2)
     assert got == ["from-cloud"]
     del sub
+
+
+def test_an_agent_cannot_publish_camera_frames_as_another_robot(fleet: Fleet):
+    from app.fleet.camera import CameraFrames
+    from protocol import CameraFrameHeader, camera_key, camera_pattern
+
+    i1, i2 = fleet.enrol("r1", "robot"), fleet.enrol("r2", "robot")
+    frames = CameraFrames()
+    fleet.service.bus.subscribe_bytes(camera_pattern(), frames.on_sample)
+    r1, r2 = fleet.connect(i1), fleet.connect(i2)
+    time.sleep(0.3)
+    jpeg = b"\xff\xd8" + b"x" * 100 + b"\xff\xd9"
+
+    def header(robot_id: str, source: str) -> bytes:
+        return encode(CameraFrameHeader(robot_id=robot_id, seq=1, t_unix_s=time.time(), width_px=8,
+                                        height_px=8, source=source))
+
+    r1.put(camera_key("r2"), jpeg, attachment=header("r2", "forged-by-r1"))  # under r2's key, naming r2
+    r1.put(camera_key("r1"), jpeg, attachment=header("r1", "r1"))  # its own: arrives
+    wait_for(lambda: frames.latest("r1"), 5, "r1's own frame")
+    time.sleep(0.3)
+    assert frames.latest("r2") is None and frames.rejected == 0  # denied by the router, never seen
+    r2.put(camera_key("r2"), jpeg, attachment=header("r2", "r2"))
+    wait_for(lambda: frames.latest("r2"), 5, "r2's own frame")
+    assert frames.latest("r2").header.source == "r2"
 
 
 # ------------------------------------------------------------------------------------- reading
