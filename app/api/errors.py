@@ -43,6 +43,7 @@ from app.coordinator.exceptions import (
     MissionRequestInvalid,
     VehicleUnavailable,
 )
+from app.fleet.bus import BusError
 from app.fleet.pki import AgentAlreadyEnrolled, AgentNotEnrolled, AgentRevoked, PkiError
 from app.navigation.exceptions import (
     GoalBlocked,
@@ -212,6 +213,8 @@ DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]
     AgentRevoked: (409, "agent_revoked"),
     AgentNotEnrolled: (404, "agent_not_enrolled"),
     PkiError: (503, "pki_unavailable"),
+    # app.fleet.bus: the session is closed (Zenoh off, or the router re-opening after an enrolment)
+    BusError: (503, "bus_unavailable"),
 }
 
 #: The code of an HTTPException that names none, by status.

@@ -54,7 +54,7 @@ _NOT_ACCEPTED = {
 
 _READ = error_responses(401, 422)
 _ONE = error_responses(401, 404, 422)
-_COMMAND = error_responses(401, 403, 404, 409, 422, 502, 504)
+_COMMAND = error_responses(401, 403, 404, 409, 422, 502, 503, 504)
 _RELEASE = error_responses(401, 403, 404, 422)
 _RETIRE = error_responses(401, 403, 404, 409, 422, 503)
 
@@ -139,6 +139,11 @@ def _send_command(
                          t_unix_s=ack.t_unix_s)
 
 
+def _timeout(fleet: FleetService, asked_s: float | None) -> float:
+    """The ack wait of a command: the body's ``timeout_s``, else ``fleet.command_timeout_s``."""
+    return asked_s if asked_s is not None else fleet.settings.fleet.command_timeout_s
+
+
 def _operator_command(
     fleet: FleetService, store: Store, principal: Principal, kind: str, agent_id: str, name: str,
     params: dict[str, Any], timeout_s: float,
@@ -151,7 +156,8 @@ def _operator_command(
 
 @router.post("/vehicles/{vehicle_id}/commands", response_model=CommandPublic, responses=_COMMAND,
              summary="Command a drone (waits for its ack: 200 accepted; 409 rejected or disconnected, "
-                     "422 invalid or unsupported, 502 failed, 504 no answer)")
+                     "422 invalid or unsupported, 502 failed, 503 bus not open, 504 no answer within "
+                     "timeout_s)")
 async def command_vehicle(
     vehicle_id: str, body: UavCommandCreate, fleet: FleetDep, store: StoreDep, principal: Commander
 ) -> CommandPublic:
@@ -159,7 +165,7 @@ async def command_vehicle(
     return await run_in_threadpool(
         audited, store, principal, body.name, "uav", vehicle_id, params,
         lambda: _operator_command(fleet, store, principal, "uav", vehicle_id, body.name, params,
-                                  body.timeout_s),
+                                  _timeout(fleet, body.timeout_s)),
     )
 
 
@@ -172,7 +178,7 @@ async def command_robot(
     return await run_in_threadpool(
         audited, store, principal, body.name, "robot", robot_id, params,
         lambda: _operator_command(fleet, store, principal, "robot", robot_id, body.name, params,
-                                  body.timeout_s),
+                                  _timeout(fleet, body.timeout_s)),
     )
 
 

@@ -111,7 +111,9 @@ class NoParams(CreateModel):
 
 
 class _Command(CreateModel):
-    timeout_s: float = Field(default=5.0, gt=0, le=MAX_COMMAND_TIMEOUT_S, description="wait for the ack [s]")
+    timeout_s: float | None = Field(
+        default=None, gt=0, le=MAX_COMMAND_TIMEOUT_S,
+        description="wait for the ack [s]; default `CLOUDNAV_COMMAND_TIMEOUT_S` (5 s); then 504")
 
 
 class TakeoffParams(CreateModel):
