@@ -8,6 +8,6 @@ leaves the session and that callers hold is ``XRecord`` (``AgentRow`` / ``AgentR
 from app.store.store import AgentRecord, AuditRecord, EventRecord, HoldRecord, Store, TokenRecord
 
 # every table is on the same Base: import them so Store.create_schema() creates all of them
-from app.store import jobs as _jobs, plans as _plans, riskmaps as _riskmaps  # noqa: F401  isort: skip
+from app.store import courier as _courier, jobs as _jobs, plans as _plans, riskmaps as _riskmaps  # noqa: F401  isort: skip
 
 __all__ = ["AgentRecord", "AuditRecord", "EventRecord", "HoldRecord", "Store", "TokenRecord"]

@@ -186,6 +186,11 @@ BAD_BODIES = {
         ({"y_m": 0}, "x_m"),
         ({"x_m": 0, "y_m": 0, "planner": "teleport"}, "planner"),
     ],
+    ("POST", "/api/v1/courier/visits"): [
+        ({"receiver_id": "bruno-ferri"}, "visitor_name"),
+        ({"visitor_name": "Ada", "receiver_id": "bruno-ferri", "alone": "maybe"}, "alone"),
+        ({"visitor_name": "Ada", "receiver_id": "bruno-ferri", "badge": 1}, "badge"),
+    ],
 }
 
 
