@@ -79,3 +79,23 @@ def test_a_demo_loop_pauses_while_held_and_resumes_after_the_release(fake_api, l
     assert len(paused) == 1 and paused[0].levelno == logging.INFO
     assert "held by operator 'ann'" in paused[0].getMessage()
     assert any("resumed" in r.getMessage() for r in caplog.records)
+
+
+def test_cloudnav_up_gives_the_demo_loops_a_service_token_of_their_own(tmp_path, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    from app.api.main import create_app
+    from tests.app.api.conftest import OPERATOR, bearer, offline_settings
+
+    with TestClient(create_app(offline_settings(tmp_path))) as api:
+        # the loops' client, on the in-process app (the lifespan above keeps running)
+        monkeypatch.setattr(httpx, "Client", lambda base_url, headers, timeout: TestClient(
+            api.app, base_url=base_url, headers=headers))
+        first = demo_robots.automatic_token("http://testserver", OPERATOR)
+        second = demo_robots.automatic_token("http://testserver", OPERATOR)  # the next `cloudnav up`
+        tokens = [t for t in api.get("/api/v1/tokens", headers=bearer()).json()
+                  if t["name"] == demo_robots.AUTOMATIC_TOKEN_NAME]
+        assert [(t["role"], t["revoked"]) for t in tokens] == [("service", True), ("service", False)]
+        assert api.get("/api/v1/robots", headers=bearer(first)).status_code == 401  # the previous run's
+        assert api.get("/api/v1/robots", headers=bearer(second)).status_code == 200
+        assert api.post("/api/v1/robots/rb-1/stop", headers=bearer(second)).status_code == 403  # not a person
