@@ -32,6 +32,7 @@ from fastapi import status
 from fastapi.exceptions import RequestValidationError, WebSocketRequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
+from sqlalchemy.exc import OperationalError as StoreOperationalError
 from starlette.exceptions import HTTPException, WebSocketException
 from starlette.requests import Request
 from starlette.websockets import WebSocket, WebSocketState
@@ -358,6 +359,20 @@ async def _domain_error(request: Request, exc: Exception) -> JSONResponse:
     return _answer(status_code, code, field, reason, message)
 
 
+#: what ``Retry-After`` says when the store (database) cannot be reached
+STORE_RETRY_AFTER_S = 2
+
+
+async def _store_unavailable(request: Request, exc: Exception) -> JSONResponse:
+    """The store's database is unreachable (PostgreSQL restarting, a connection cut, SQLite locked): 503
+    ``store_unavailable`` with ``Retry-After``, at once (the driver fails fast), never a 500."""
+    first = str(getattr(exc, "orig", None) or exc).strip().splitlines()[:1]
+    log.warning("store unavailable on %s %s: %s", request.method, request.url.path, first[0] if first else "")
+    return _answer(503, "store_unavailable", None, "the store (database) cannot be reached",
+                   f"the store (database) cannot be reached; try again in {STORE_RETRY_AFTER_S} s",
+                   headers={"Retry-After": str(STORE_RETRY_AFTER_S)})
+
+
 async def _unhandled_error(request: Request, exc: Exception) -> JSONResponse:
     log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
     return _answer(500, "internal_error", None, "internal server error", "the server failed: see its log")
@@ -391,6 +406,7 @@ EXCEPTION_HANDLERS: dict[Any, Callable[..., Any]] = {
     WebSocketException: _websocket_error,
     HTTPException: _http_error,
     **{cls: _domain_error for cls in DOMAIN_ERRORS},
+    StoreOperationalError: _store_unavailable,
     Exception: _unhandled_error,
 }
 
@@ -408,8 +424,8 @@ _DESCRIPTIONS = {
     429: "Too many requests that change something with this token (`rate_limited`): wait `Retry-After` "
          "seconds",
     502: "The agent accepted the command but it failed",
-    503: "A service the request needs is not available (`broker_unavailable`: the job queue, with "
-         "`Retry-After`)",
+    503: "A service the request needs is not available (`broker_unavailable`: the job queue; "
+         "`store_unavailable`: the database; both with `Retry-After`)",
     504: "No answer in time",
 }
 
@@ -421,7 +437,7 @@ _HEADERS: dict[int, dict[str, dict[str, Any]]] = {
     401: {"WWW-Authenticate": {"description": "`Bearer`", "schema": {"type": "string"}}},
     429: {"Retry-After": {**_RETRY_AFTER, "required": True}},
     503: {"Retry-After": {**_RETRY_AFTER, "description": "whole seconds to wait before trying again (sent "
-                                                         "with `broker_unavailable`)"}},
+                                                         "with `broker_unavailable`, `store_unavailable`)"}},
 }
 
 
