@@ -528,7 +528,8 @@ def _add_link_args(p: argparse.ArgumentParser) -> None:
 
 
 # Modules adding subcommands: each has ``register(subparsers)`` and sets ``func`` on its parsers.
-CLI_EXTENSIONS = ("cloudnav.plan_cli", "cloudnav.riskmap_cli", "cloudnav.navigator_cli", "cloudnav.pki_cli")
+CLI_EXTENSIONS = ("cloudnav.plan_cli", "cloudnav.riskmap_cli", "cloudnav.navigator_cli", "cloudnav.pki_cli",
+                  "cloudnav.status_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

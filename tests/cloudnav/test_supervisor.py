@@ -5,6 +5,7 @@ reports it); a critical part given up on stops everything and ``watch`` returns 
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import threading
 import time
@@ -109,3 +110,31 @@ def test_no_status_file_no_supervisor_check(tmp_path: Path) -> None:
     (tmp_path / STATUS_FILE).write_text('{"state": "stopped", "parts": {}}')
     assert _supervisor_check(tmp_path) is None  # a supervisor that stopped runs nothing
 
+
+
+def test_cloudnav_status_prints_the_parts_and_exits_1_on_a_given_up_part(tmp_path: Path) -> None:
+    import subprocess
+
+    def status() -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "cloudnav", "status", "--data-dir", str(tmp_path)],
+                              capture_output=True, text=True, timeout=60)
+
+    none = status()
+    assert none.returncode == 3 and "no supervisor status" in none.stdout
+    sup = _supervisor(tmp_path)
+    sup.start(ProcessSpec("keeper", SLEEPS))
+    sup.start(ProcessSpec("flaky", FAILS))
+    try:
+        _wait(lambda: sup._step(time.monotonic()) or sup.given_up(), 20, "the give-up")
+        out = status()
+        assert out.returncode == 1, out.stdout + out.stderr
+        lines = out.stdout.splitlines()
+        assert lines[0].startswith(f"supervisor pid {os.getpid()}: running")
+        assert any(ln.split()[:2] == ["keeper", "running"] for ln in lines)
+        assert any(ln.split()[:2] == ["flaky", "given_up"] and "exit codes 1, 1, 1" in ln for ln in lines)
+        assert lines[-1].startswith("ALARM: gave up on flaky (exit codes 1, 1, 1; log ")
+    finally:
+        sup.stop_all()
+    after = status()  # stopped: the last run's record is kept, what it gave up on too
+    assert after.returncode == 1 and ": stopped (updated " in after.stdout.splitlines()[0]
+    assert "ALARM: gave up on flaky" in after.stdout
