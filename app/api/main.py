@@ -35,7 +35,18 @@ from app.api.errors import EXCEPTION_HANDLERS, openapi_error_responses
 from app.api.metrics import Metrics
 from app.api.middleware import BodyLimit, SecurityHeaders
 from app.api.ratelimit import MUTATING
-from app.api.routes import agents, camera, courier, fleet, missions, plans, riskmaps, robot_nav, system
+from app.api.routes import (
+    agents,
+    camera,
+    courier,
+    fleet,
+    missions,
+    plans,
+    riskmaps,
+    robot_nav,
+    system,
+    virgil,
+)
 from app.fleet.service import FleetService
 from app.resources import web_dir
 from app.settings import Settings
@@ -51,7 +62,7 @@ PAGES = ("dashboard", "riskmap", "plans", "robots", "missions")
 
 #: Every router of the API, in the order of the OpenAPI document.
 ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.router, missions.router,
-           robot_nav.router, camera.router, courier.router)
+           robot_nav.router, camera.router, courier.router, virgil.router)
 
 #: Swagger UI's assets, served by the ``/static`` mount (``web/static/vendor/swagger-ui``, with its licence).
 SWAGGER_UI = "/static/vendor/swagger-ui"

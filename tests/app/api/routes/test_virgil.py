@@ -1,0 +1,178 @@
+"""Virgil routes in-process (no bus: what would go to the navigator and the agent is captured): the guide's
+commands, the one error body (422 naming the field, 404 unknown stop/robot, 409 offline), roles, the screen
+channel, and a session that survives an API restart."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.auth import Role, issue_token
+from app.api.main import create_app
+from app.coordinator.virgil.service import VirgilService
+from protocol import CommandAck, CommandResult
+from tests.app.api.conftest import OPERATOR, bearer, offline_settings
+
+BASE = "/api/v1/virgil/sessions/rb-1"
+
+
+class Sent:
+    def __init__(self) -> None:
+        self.nav: list = []
+        self.commands: list[tuple[str, dict]] = []
+        self.result = CommandResult.ACCEPTED
+
+
+@pytest.fixture
+def sent(monkeypatch):
+    out = Sent()
+    monkeypatch.setattr(VirgilService, "_nav", lambda self, goal: out.nav.append(goal))
+
+    def command(self, kind, agent_id, name, params, timeout_s=None):
+        out.commands.append((name, params))
+        return CommandAck(command_id="c", result=out.result, message="ok", t_unix_s=time.time())
+
+    from app.fleet.service import FleetService
+
+    monkeypatch.setattr(FleetService, "command", command)
+    return out
+
+
+def _start(settings):
+    c = TestClient(create_app(settings))
+    c.__enter__()
+    c.service_token = issue_token(c.app.state.store, "wide screen", Role.SERVICE)[0]
+    fleet = c.app.state.fleet
+    fleet.state.on_telemetry("robot", "rb-1", {"robot_id": "rb-1", "x_m": -22.8, "y_m": 0.9})
+    fleet.state.on_presence("robot", "rb-1", True)
+    return c
+
+
+@pytest.fixture
+def client(tmp_path):
+    c = _start(offline_settings(tmp_path))
+    yield c
+    c.__exit__(None, None, None)
+
+
+def _err(r, status):
+    assert r.status_code == status, r.text
+    return r.json()["error"]
+
+
+def test_catalogue_and_media(client):
+    cat = client.get("/api/v1/virgil/stops", headers=bearer(client.service_token)).json()
+    assert cat["map_id"] == "collection_museum"
+    assert "entrance_hall" in [s["stop_id"] for s in cat["stops"]]
+    welcome = next(m for m in cat["media"] if m["media_id"] == "welcome")
+    r = client.get(welcome["href"], headers=bearer(client.service_token))
+    assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
+    assert b"<svg" in r.content
+    assert _err(client.get("/api/v1/virgil/media/..%2Fstops.json", headers=bearer()), 404)["code"] in (
+        "unknown_media", "not_found")
+
+
+def test_goal_to_a_stop_and_to_a_point(client, sent):
+    r = client.post(f"{BASE}/goal", json={"stop_id": "hall_east"}, headers=bearer())
+    assert r.status_code == 200, r.text
+    s = r.json()
+    assert s["mode"] == "autonomous" and s["goal"]["stop_id"] == "hall_east" and s["goal"]["status"] == "active"
+    assert sent.nav[-1].action == "goal" and sent.nav[-1].goal.x_m == -20.9
+    r = client.post(f"{BASE}/goal", json={"x_m": -21.5, "y_m": 0.5, "theta_rad": 1.0}, headers=bearer())
+    assert r.status_code == 200 and r.json()["goal"]["stop_id"] is None
+    assert client.get("/api/v1/robots/rb-1", headers=bearer()).json()["hold"]["command"] == "virgil.goal"
+
+
+def test_errors_name_the_field(client, sent):
+    assert _err(client.post(f"{BASE}/goal", json={"stop_id": "kitchen"}, headers=bearer()), 404) == {
+        **_err(client.post(f"{BASE}/goal", json={"stop_id": "kitchen"}, headers=bearer()), 404),
+        "code": "unknown_stop", "field": "stop_id"}
+    assert _err(client.post("/api/v1/virgil/sessions/nope/goal", json={"stop_id": "hall_east"},
+                            headers=bearer()), 404)["code"] == "robot_not_found"
+    e = _err(client.post(f"{BASE}/goal", json={"x_m": 1.0}, headers=bearer()), 422)
+    assert "x_m" in e["reason"] or e["field"] in (None, "x_m", "y_m")
+    e = _err(client.post(f"{BASE}/goal", json={"x_m": -47.0, "y_m": -22.0}, headers=bearer()), 422)
+    assert (e["code"], e["field"]) == ("goal_not_free", "x_m")
+    e = _err(client.post(f"{BASE}/teleop", json={"v_mps": 2.0}, headers=bearer()), 422)
+    assert e["field"] == "v_mps"
+    e = _err(client.post(f"{BASE}/teleop", json={"v_mps": 0.1, "duration_s": 10}, headers=bearer()), 422)
+    assert e["field"] == "duration_s"
+    e = _err(client.post(f"{BASE}/camera", json={"pan_rad": 4.0}, headers=bearer()), 422)
+    assert e["field"] == "pan_rad"
+    e = _err(client.post(f"{BASE}/screen", json={"media_id": "nope"}, headers=bearer()), 404)
+    assert (e["code"], e["field"]) == ("unknown_media", "media_id")
+    client.app.state.fleet.state.on_presence("robot", "rb-1", False)
+    e = _err(client.post(f"{BASE}/goal", json={"stop_id": "hall_east"}, headers=bearer()), 409)
+    assert e["code"] == "robot_offline"
+    assert _err(client.post(f"{BASE}/stop", headers=bearer()), 409)["code"] == "robot_offline"
+    assert sent.nav == []
+
+
+def test_commands_reach_the_agent(client, sent):
+    assert client.post(f"{BASE}/teleop", json={"v_mps": 0.2, "w_radps": 0.1, "duration_s": 1.0},
+                       headers=bearer()).json()["mode"] == "teleop"
+    assert sent.commands[-1] == ("velocity", {"v_mps": 0.2, "w_radps": 0.1, "duration_s": 1.0})
+    assert client.post(f"{BASE}/stop", headers=bearer()).json()["mode"] == "stopped"
+    assert sent.commands[-1] == ("stop", {}) and sent.nav[-1].action == "stop"
+    s = client.post(f"{BASE}/initial-pose", json={"x_m": -22.8, "y_m": 0.9, "theta_rad": 0.5},
+                    headers=bearer()).json()
+    assert s["initial_pose"] == [-22.8, 0.9, 0.5] and sent.commands[-1][0] == "set_pose"
+    s = client.post(f"{BASE}/camera", json={"pan_rad": 0.7, "tilt_rad": -0.2}, headers=bearer()).json()
+    assert (s["pan_rad"], s["tilt_rad"]) == (0.7, -0.2) and sent.commands[-1] == (
+        "camera", {"pan_rad": 0.7, "tilt_rad": -0.2})
+    sent.result = CommandResult.REJECTED
+    assert _err(client.post(f"{BASE}/camera", json={"pan_rad": 0.1}, headers=bearer()), 409)["code"] == \
+        "robot_refused"
+
+
+def test_the_screen_only_listens(client, sent):
+    screen = bearer(client.service_token)
+    assert client.post(f"{BASE}/screen", json={"media_id": "welcome"}, headers=screen).status_code == 403
+    assert client.get(BASE, headers=screen).status_code == 200
+    from starlette.websockets import WebSocketDisconnect
+
+    with pytest.raises(WebSocketDisconnect) as exc, client.websocket_connect(
+            f"/api/v1/virgil/channel?app=guide&robot_id=rb-1&token={client.service_token}") as ws:
+        ws.receive_json()
+    assert exc.value.code == 4403
+    with pytest.raises(WebSocketDisconnect) as exc, client.websocket_connect(
+            f"/api/v1/virgil/channel?app=screen&robot_id=nope&token={client.service_token}") as ws:
+        ws.receive_json()
+    assert exc.value.code == 4404
+
+
+def test_multimedia_chosen_by_the_guide_reaches_the_screen_channel(client, sent):
+    url = f"/api/v1/virgil/channel?app=screen&robot_id=rb-1&token={client.service_token}"
+    with client.websocket_connect(url) as ws:
+        snap = ws.receive_json()
+        assert snap["type"] == "snapshot" and snap["session"]["screen"]["media_id"] is None
+        assert snap["camera"]["jpeg"] == "/api/v1/robots/rb-1/camera.jpg"
+        r = client.post(f"{BASE}/screen", json={"media_id": "floor_plan"}, headers=bearer())
+        assert r.status_code == 200
+        ev = ws.receive_json()
+        assert ev["type"] == "event" and ev["name"] == "screen.changed"
+        assert ev["session"]["screen"]["media"]["href"] == "/api/v1/virgil/media/floor_plan"
+        ws.close()
+        svc = client.app.state.virgil
+        deadline = time.monotonic() + 5
+        while svc._listeners and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+
+def test_an_api_restart_keeps_the_screen_and_the_goal(tmp_path, sent):
+    settings = offline_settings(tmp_path)
+    c = _start(settings)
+    try:
+        c.post(f"{BASE}/goal", json={"stop_id": "long_gallery"}, headers=bearer())
+        c.post(f"{BASE}/screen", json={"media_id": "long_gallery_notes"}, headers=bearer())
+    finally:
+        c.__exit__(None, None, None)
+    c = _start(settings)
+    try:
+        s = c.get(BASE, headers=bearer(OPERATOR)).json()
+        assert s["screen"]["media_id"] == "long_gallery_notes" and s["goal"]["stop_id"] == "long_gallery"
+        assert s["goal"]["status"] == "active" and s["mode"] == "autonomous"
+    finally:
+        c.__exit__(None, None, None)
