@@ -339,9 +339,13 @@ class CourierManager:
 
     def cancel(self, visit_id: str, actor: str) -> VisitRecord:
         rec = self.get_visit(visit_id)
-        if rec.robot_id is not None and VisitState(rec.state) is V.ESCORTING:
-            self.command(rec.robot_id, "home", actor)  # the robot cancels the visit as it goes home
-            return self.get_visit(visit_id)
+        robot = self.store.get_robot(rec.robot_id) if rec.robot_id is not None else None
+        if robot is not None and robot.data.get("visit_id") == visit_id:
+            try:  # the robot coming for or escorting the visitor goes home, cancelling the visit
+                self.command(robot.robot_id, "home", actor)
+                return self.get_visit(visit_id)
+            except CourierActionRefused:
+                pass  # blocked or off the link: the visit is cancelled alone
         return self.visit_event(visit_id, Ev("cancelled", {"reason": f"cancelled by {actor}"}), actor)
 
     def visit_event(self, visit_id: str, e: Ev, actor: str = "", *, now: float | None = None) -> VisitRecord:
@@ -487,15 +491,18 @@ class CourierManager:
             ctx = self.context(self._dock(old, robot_id, obs.pose))
             s = s0
             acts: list[Action] = []
+            events: list[CourierEvent] = []
             for e in derive_events(s0, obs, ctx):
-                s, more = step(s, e, ctx, t)
+                s1, more = step(s, e, ctx, t)
+                if more or s1.state is not s.state or s1.since_unix_s != s.since_unix_s:
+                    events += self._robot_change(old, s, s1, more, cause=e.name)[1]  # one per transition
+                s = s1
                 acts.extend(more)
             if (replace(s, battery_pct=None) == replace(s0, battery_pct=None)
                     and abs((s.battery_pct or 0.0) - (s0.battery_pct or 0.0)) < 1.0):
                 return None  # nothing but a battery change under 1 %: no write
             acts_out.extend(acts)
-            first = s0
-            return self._robot_change(old, first, s, acts)
+            return record_of(s, old.dock_id), events
 
         rec, written = self.store.update_robot(robot_id, change)
         self._announce(written)

@@ -190,3 +190,17 @@ def test_a_robot_first_seen_away_from_its_dock_is_sent_to_it(parts):
     assert m.store.get_robot("r1").state == "returning"
     assert parts.nav.goals == [("r1", (2.7, 0.8, 0.0), "courier")]  # dock-2's pre-dock pose: the nearest
     m.stop()
+
+
+def test_cancelling_a_visit_sends_its_robot_home(parts):
+    parts.fleet.add("r1")
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    v = m.create_visit("Ada", "bruno-ferri", False, "kiosk")
+    m.answer(v.visit_id, True, "receiver")
+    m.dispatch()
+    assert m.store.get_robot("r1").state == "going_to_ready"
+    assert m.cancel(v.visit_id, "kiosk").state == "cancelled"
+    rec = m.store.get_robot("r1")
+    assert rec.state == "returning" and rec.data["visit_id"] is None
+    m.stop()
