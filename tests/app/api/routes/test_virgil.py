@@ -78,7 +78,8 @@ def test_goal_to_a_stop_and_to_a_point(client, sent):
     r = client.post(f"{BASE}/goal", json={"stop_id": "hall_east"}, headers=bearer())
     assert r.status_code == 200, r.text
     s = r.json()
-    assert s["mode"] == "autonomous" and s["goal"]["stop_id"] == "hall_east" and s["goal"]["status"] == "active"
+    assert s["mode"] == "autonomous" and s["goal"]["stop_id"] == "hall_east"
+    assert s["goal"]["status"] == "active"
     assert sent.nav[-1].action == "goal" and sent.nav[-1].goal.x_m == -20.9
     r = client.post(f"{BASE}/goal", json={"x_m": -21.5, "y_m": 0.5, "theta_rad": 1.0}, headers=bearer())
     assert r.status_code == 200 and r.json()["goal"]["stop_id"] is None

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
-from app.coordinator.virgil import CatalogueInvalid, GuideSession, Mode, UnknownMedia, UnknownStop, parse_catalogue
+from app.coordinator.virgil import (
+    CatalogueInvalid,
+    GuideSession,
+    Mode,
+    UnknownMedia,
+    UnknownStop,
+    parse_catalogue,
+)
 from app.coordinator.virgil import session as sm
 from app.coordinator.virgil.catalogue import MediaItem, Stop
 from app.coordinator.virgil.obstacles import obstacle_panel
@@ -58,7 +65,8 @@ def test_catalogue_errors_name_where():
         parse_catalogue({"map_id": "m", "media": [], "stops": [{"id": "s", "name": "S", "x_m": 0, "y_m": 0,
                                                                   "media": ["x"]}]})
     with pytest.raises(CatalogueInvalid, match=r"stops\[0\].x_m"):
-        parse_catalogue({"map_id": "m", "media": [], "stops": [{"id": "s", "name": "S", "x_m": "1", "y_m": 0}]})
+        parse_catalogue({"map_id": "m", "media": [],
+                         "stops": [{"id": "s", "name": "S", "x_m": "1", "y_m": 0}]})
 
 
 def test_a_tour_through_the_session_transitions():
