@@ -160,7 +160,8 @@ export function stream(path, { onMessage, onState = () => {}, onEnd = () => {} }
     if (!t) { closed = true; askToken(); return; }
     const proto = location.protocol === "https:" ? "wss" : "ws";
     let opened = false;
-    ws = new WebSocket(`${proto}://${location.host}${path}?token=${encodeURIComponent(t)}`);
+    const sep = path.includes("?") ? "&" : "?";   // a path may carry its own query (?app=...&robot_id=...)
+    ws = new WebSocket(`${proto}://${location.host}${path}${sep}token=${encodeURIComponent(t)}`);
     ws.onopen = () => { opened = true; retry = 0; onState(true); };
     ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
     ws.onclose = (ev) => {
