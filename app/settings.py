@@ -15,6 +15,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_DATASETS_DIR``              ``datasets_dir``                            the carried ``data/``
 ``CLOUDNAV_BOOTSTRAP_TOKEN``           ``bootstrap_token``                         none
 ``CLOUDNAV_DATABASE_URL``              ``store.database_url``                      SQLite under ``data_dir``
+``CLOUDNAV_STORE_TIMEOUT_S``           ``store.timeout_s``                         15
 ``CLOUDNAV_REDIS_URL``                 ``redis.url``                               ``redis://127.0.0.1:6379/0``
 ``CLOUDNAV_CELERY_QUEUE``              ``celery.queue``                            ``cloudnav``
 ``CLOUDNAV_VISIBILITY_TIMEOUT_S``      ``celery.visibility_timeout_s``             3600
@@ -126,6 +127,11 @@ class StoreSettings(BaseSettings):
 
     database_url: str | None = Field(
         default=None, description="SQLAlchemy URL; default: SQLite under data_dir"
+    )
+    timeout_s: float = Field(
+        default=15.0, gt=0, le=300, validation_alias="CLOUDNAV_STORE_TIMEOUT_S",
+        description="the longest a request waits on the store: a locked SQLite file, a PostgreSQL connect, "
+                    "statement or lock, a free pooled connection; then 503 store_unavailable",
     )
 
 

@@ -33,6 +33,7 @@ from fastapi.exceptions import RequestValidationError, WebSocketRequestValidatio
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from sqlalchemy.exc import OperationalError as StoreOperationalError
+from sqlalchemy.exc import TimeoutError as StorePoolTimeout
 from starlette.exceptions import HTTPException, WebSocketException
 from starlette.requests import Request
 from starlette.websockets import WebSocket, WebSocketState
@@ -407,6 +408,7 @@ EXCEPTION_HANDLERS: dict[Any, Callable[..., Any]] = {
     HTTPException: _http_error,
     **{cls: _domain_error for cls in DOMAIN_ERRORS},
     StoreOperationalError: _store_unavailable,
+    StorePoolTimeout: _store_unavailable,  # no free pooled connection within store.timeout_s
     Exception: _unhandled_error,
 }
 

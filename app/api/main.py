@@ -138,7 +138,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-        store = Store(settings.resolved_database_url())
+        store = Store(settings.resolved_database_url(), timeout_s=settings.store.timeout_s)
         store.create_schema()
         token = settings.bootstrap_token
         bootstrap_row = store.find_token(hash_token(token)) if token else None

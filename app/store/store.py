@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -176,12 +177,22 @@ def _event_record(r: EventRow) -> EventRecord:
 class Store:
     """The durable store. Thread-safe (one session per call)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, timeout_s: float = 15.0) -> None:
+        """``timeout_s`` bounds every wait on the database (``store.timeout_s``): SQLite's busy wait on a
+        locked file; PostgreSQL's connect, statement and lock waits; a free connection of the pool. Past it
+        SQLAlchemy raises (``OperationalError``, ``TimeoutError``), which the API answers 503."""
         connect_args: dict[str, Any] = {}
         if url.startswith("sqlite"):
-            connect_args = {"check_same_thread": False, "timeout": 15}
+            connect_args = {"check_same_thread": False, "timeout": timeout_s}
+        elif url.startswith("postgresql"):
+            ms = max(1, int(timeout_s * 1000))
+            connect_args = {"connect_timeout": max(2, math.ceil(timeout_s)),
+                            "options": f"-c statement_timeout={ms} -c lock_timeout={ms}"}
         self.url = url
-        self.engine: Engine = create_engine(url, connect_args=connect_args, pool_pre_ping=True)
+        self.timeout_s = timeout_s
+        memory = url.startswith("sqlite") and (":memory:" in url or url.rstrip("/") == "sqlite:")
+        pool: dict[str, Any] = {} if memory else {"pool_timeout": timeout_s}  # one connection: no pool wait
+        self.engine: Engine = create_engine(url, connect_args=connect_args, pool_pre_ping=True, **pool)
         if url.startswith("sqlite"):
             event.listen(self.engine, "connect", _sqlite_pragmas)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)

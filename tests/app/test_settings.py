@@ -29,6 +29,7 @@ VALUES: dict[str, tuple[str, object]] = {
     "CLOUDNAV_DATASETS_DIR": ("/srv/data", Path("/srv/data")),
     "CLOUDNAV_BOOTSTRAP_TOKEN": ("cn_tok", "cn_tok"),
     "CLOUDNAV_DATABASE_URL": ("postgresql+psycopg://u@h/db", "postgresql+psycopg://u@h/db"),
+    "CLOUDNAV_STORE_TIMEOUT_S": ("4", 4.0),
     "CLOUDNAV_REDIS_URL": ("redis://h:6380/3", "redis://h:6380/3"),
     "CLOUDNAV_CELERY_QUEUE": ("q-1", "q-1"),
     "CLOUDNAV_VISIBILITY_TIMEOUT_S": ("3", 3.0),

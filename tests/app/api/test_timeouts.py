@@ -5,10 +5,15 @@ that is present (liveliness token, telemetry) and declares its command queryable
 ``POST /vehicles/{id}/commands`` answers 504 ``command_timeout`` after the body's ``timeout_s``, or
 ``fleet.command_timeout_s`` (``CLOUDNAV_COMMAND_TIMEOUT_S``) without one, and not much later; with the
 router's session closed (as during a re-open after an enrolment) it answers 503 ``bus_unavailable`` at once.
+
+The store: a SQLite store another connection holds locked answers 503 ``store_unavailable`` after
+``store.timeout_s`` (``CLOUDNAV_STORE_TIMEOUT_S``) instead of waiting (it was a fixed 15 s); a pool with no
+free connection within the same bound answers the same.
 """
 
 from __future__ import annotations
 
+import sqlite3
 import time
 
 import pytest
@@ -16,9 +21,9 @@ import zenoh
 from fastapi.testclient import TestClient
 
 from app.api.main import create_app
-from app.settings import FleetSettings, RedisSettings, Settings, ZenohSettings
+from app.settings import FleetSettings, RedisSettings, Settings, StoreSettings, ZenohSettings
 from protocol import alive_key, command_key, telemetry_key
-from tests.app.api.conftest import OPERATOR, bearer
+from tests.app.api.conftest import OPERATOR, bearer, offline_settings
 from tests.app.fleet.conftest import free_port, uav_telemetry, wait_for
 
 pytestmark = pytest.mark.timeout(60)
@@ -94,3 +99,35 @@ def test_a_closed_bus_is_a_503_bus_unavailable_at_once_not_a_500(bus_app):
     assert r.status_code == 503, r.text
     assert r.json()["error"]["code"] == "bus_unavailable"
     assert took < 1.0, took
+
+
+def test_a_locked_store_is_a_503_store_unavailable_within_the_store_timeout(tmp_path):
+    settings = offline_settings(tmp_path)
+    settings.store = StoreSettings(timeout_s=0.3)
+    with TestClient(create_app(settings)) as client:
+        assert client.get("/api/v1/tokens", headers=bearer()).status_code == 200
+        lock = sqlite3.connect(settings.resolved_database_url().removeprefix("sqlite:///"), timeout=0)
+        try:
+            lock.execute("BEGIN EXCLUSIVE")
+            t0 = time.monotonic()
+            r = client.post("/api/v1/tokens", json={"name": "blocked", "role": "viewer"}, headers=bearer())
+            took = time.monotonic() - t0
+        finally:
+            lock.rollback()
+            lock.close()
+        assert r.status_code == 503, r.text
+        err = r.json()["error"]
+        assert err["code"] == "store_unavailable" and "store" in err["message"], err
+        assert r.headers["Retry-After"].isdigit()
+        assert "INSERT" not in err["message"] and "SELECT" not in err["message"]  # no SQL, no inputs
+        assert took < 0.3 + SLACK_S + 0.5, took
+        assert client.get("/api/v1/tokens", headers=bearer()).status_code == 200  # and it recovers
+        print(f"\n[timeouts] locked store, timeout_s 0.3: 503 after {took:.2f} s")
+
+
+def test_a_pool_with_no_free_connection_is_the_same_503():
+    from sqlalchemy.exc import TimeoutError as PoolTimeout
+
+    from app.api.errors import EXCEPTION_HANDLERS
+
+    assert EXCEPTION_HANDLERS[PoolTimeout].__name__ == "_store_unavailable"
