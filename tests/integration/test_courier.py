@@ -100,8 +100,15 @@ def test_register_accept_ready_start_escort_arrive_return_dock(courier_system):
 
     events = s.http.get("/api/v1/courier/events").json()
     robot_states = [e["name"] for e in events if e["name"].startswith("robot.") and e["robot_id"] == RID]
-    assert robot_states == ["robot.docked", "robot.going_to_ready", "robot.ready", "robot.escorting",
-                            "robot.arrived", "robot.returning", "robot.docking", "robot.docked"], robot_states
+    # the on-board recovery behaviours may step in on the way (a loaded machine, a tight door): recovery and
+    # back to the state it interrupted is an excursion, not another story
+    story: list[str] = []
+    for name in robot_states:
+        if name != "robot.recovery" and (not story or story[-1] != name):
+            story.append(name)
+    assert story == ["robot.docked", "robot.going_to_ready", "robot.ready", "robot.escorting",
+                     "robot.arrived", "robot.returning", "robot.docking", "robot.docked"], robot_states
+    assert "robot.blocked" not in robot_states and "robot.unavailable" not in robot_states
     rob = _robot(s)
     assert rob["available"] and rob["visit_id"] is None
     print(f"courier story: {elapsed:.0f} s from accept to docked")
