@@ -186,6 +186,19 @@ BAD_BODIES = {
         ({"y_m": 0}, "x_m"),
         ({"x_m": 0, "y_m": 0, "planner": "teleport"}, "planner"),
     ],
+    ("POST", "/api/v1/virgil/sessions/{robot_id}/goal"): [
+        ({"stop_id": ""}, "stop_id"),
+        ({"x_m": "a", "y_m": 0}, "x_m"),
+        ({"stop_id": "hall_east", "theta_rad": "north"}, "theta_rad"),
+    ],
+    ("POST", "/api/v1/virgil/sessions/{robot_id}/teleop"): [
+        ({}, "v_mps"),
+        ({"v_mps": 2.0}, "v_mps"),
+        ({"v_mps": 0.1, "duration_s": 60}, "duration_s"),
+    ],
+    ("POST", "/api/v1/virgil/sessions/{robot_id}/initial-pose"): [({"y_m": 0}, "x_m")],
+    ("POST", "/api/v1/virgil/sessions/{robot_id}/camera"): [({"pan_rad": 4.0}, "pan_rad")],
+    ("POST", "/api/v1/virgil/sessions/{robot_id}/screen"): [({}, "media_id"), ({"media_id": 3}, "media_id")],
     ("POST", "/api/v1/courier/visits"): [
         ({"receiver_id": "bruno-ferri"}, "visitor_name"),
         ({"visitor_name": "Ada", "receiver_id": "bruno-ferri", "alone": "maybe"}, "alone"),
