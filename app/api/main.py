@@ -58,7 +58,7 @@ log = logging.getLogger(__name__)
 BOOTSTRAP_NAME = "bootstrap operator"
 
 #: The pages served by the API, one folder of ``web/`` each (shared assets under ``/static``).
-PAGES = ("dashboard", "riskmap", "plans", "robots", "missions", "virgil")
+PAGES = ("dashboard", "riskmap", "plans", "robots", "missions", "virgil", "courier")
 
 #: Every router of the API, in the order of the OpenAPI document.
 ROUTERS = (system.router, fleet.router, agents.router, riskmaps.router, plans.router, missions.router,
