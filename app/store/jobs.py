@@ -184,13 +184,17 @@ class JobStore:
             return _record(row) if row is not None else None
 
     def list_jobs(
-        self, kind: JobKind, limit: int = 100, *, parent_id: str | None = None, oldest_first: bool = False
+        self, kind: JobKind, limit: int = 100, *, parent_id: str | None = None, oldest_first: bool = False,
+        states: tuple[JobState, ...] | None = None,
     ) -> list[JobRecord]:
-        """Jobs of ``kind`` (of one ``parent_id`` if given), newest first unless ``oldest_first``."""
+        """Jobs of ``kind`` (of one ``parent_id``, in one of ``states``, if given), newest first unless
+        ``oldest_first``."""
         order = JobRow.created_unix_s.asc() if oldest_first else JobRow.created_unix_s.desc()
         q = select(JobRow).where(JobRow.kind == kind.value).order_by(order).limit(limit)
         if parent_id is not None:
             q = q.where(JobRow.parent_id == parent_id)
+        if states is not None:
+            q = q.where(JobRow.state.in_([st.value for st in states]))
         with self._sessions.begin() as s:
             return [_record(r) for r in s.scalars(q)]
 

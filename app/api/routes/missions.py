@@ -12,6 +12,7 @@ automatic client's new mission for it is refused (409 ``operator_hold``) until a
 from __future__ import annotations
 
 import threading
+import uuid
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Annotated, Any
@@ -56,7 +57,8 @@ from app.api.streaming import Deltas, StreamSource, serve_stream
 from app.coordinator.exceptions import MissionNotFound
 from app.coordinator.intent import intent_document, volumes_of
 from app.coordinator.machine import TERMINAL, MissionState
-from app.coordinator.service import CoordinationManager, timetable_of
+from app.coordinator.service import CoordinationManager, Leases, timetable_of
+from app.navigator.sweeper import JobSweeper
 from app.store.missions import MissionRecord
 
 MISSION_ROLES = frozenset({Role.OPERATOR, Role.SERVICE})
@@ -74,11 +76,25 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     manager = CoordinationManager(settings, app.state.store, app.state.fleet, broker, client)
     app.state.missions = manager
     manager.start()
+    # every open job of any kind is looked at, not only those a route or a mission reads (one replica)
+    sweep_lease = JobSweepLease(client, f"sweeper-{uuid.uuid4().hex[:12]}", settings.riskmap.stale_after_s)
+    sweeper = JobSweeper(app.state.store, broker, settings.riskmap.stale_after_s,
+                         hold=lambda: sweep_lease.hold("all"))
+    app.state.job_sweeper = sweeper
+    sweeper.start()
     try:
         yield
     finally:
+        sweeper.stop()
+        sweep_lease.release("all")
         manager.stop()
         client.close()
+
+
+class JobSweepLease(Leases):
+    """The job sweeper's lease (one replica sweeps)."""
+
+    PREFIX = "cloudnav:jobs:sweeper:lease:"
 
 
 router = APIRouter(prefix="/api/v1", tags=["missions"], lifespan=_lifespan)
