@@ -177,3 +177,24 @@ def test_an_api_restart_keeps_the_screen_and_the_goal(tmp_path, sent):
         assert s["goal"]["status"] == "active" and s["mode"] == "autonomous"
     finally:
         c.__exit__(None, None, None)
+
+
+def test_goal_reached_from_the_navigator_s_path_and_not_from_another_goal(client, sent):
+    from protocol import Pose, RobotPath
+
+    client.post(f"{BASE}/goal", json={"stop_id": "hall_east"}, headers=bearer())
+    view = client.app.state.robot_nav
+
+    def path(x, y, status):
+        return RobotPath(robot_id="rb-1", path_id="p", seq=1, t_unix_s=time.time(), status=status,
+                         goal=Pose(x_m=x, y_m=y, theta_rad=0.0), waypoints_xy_m=[(x, y)])
+
+    view.on_path("k", path(5.0, 5.0, "reached"))  # someone else's goal
+    assert client.get(BASE, headers=bearer()).json()["goal"]["status"] == "active"
+    view.on_path("k", path(-20.9, -0.2, "active"))
+    assert client.get(BASE, headers=bearer()).json()["goal"]["status"] == "active"
+    view.on_path("k", path(-20.9, -0.2, "reached"))
+    s = client.get(BASE, headers=bearer()).json()
+    assert s["goal"]["status"] == "reached" and s["mode"] == "idle" and s["goal"]["ended_unix_s"] > 0
+    e = _err(client.post(f"{BASE}/initial-pose", json={"x_m": -47.0, "y_m": -22.0}, headers=bearer()), 422)
+    assert (e["code"], e["field"]) == ("goal_not_free", "x_m")
