@@ -277,7 +277,8 @@ class CourierChannel(StreamSource):
     """Snapshot (the visits and robots this app shows; the directory for the kiosk), then one ``event``
     message per service event for this app, in ``seq`` order, each with the visit and robot it concerns as
     they are after it. Woken by the manager of this process; a 1 s poll covers changes made by another
-    replica."""
+    replica. The tablet also gets ``{"type": "robot", "robot": ...}`` when its robot's light signals,
+    battery (whole %), buttons or recovery behaviour change (polled every 0.5 s)."""
 
     poll_s = 1.0
 
@@ -285,6 +286,8 @@ class CourierChannel(StreamSource):
                  ) -> None:
         self.manager, self.app, self.receiver_id, self.robot_id = manager, app, receiver_id, robot_id
         self.seq = 0
+        self.poll_s = 0.5 if app == "tablet" else 1.0
+        self._robot_key: tuple[Any, ...] | None = None
         self._wake: Callable[[], None] | None = None
         self._lock = threading.Lock()
 
@@ -320,7 +323,15 @@ class CourierChannel(StreamSource):
                                "visits": [visit_public(m, v) for v in visits], "robots": robots}
         if self.app == "kiosk":
             out["directory"] = m.directory.public()
+        if self.app == "tablet" and robots:
+            self._robot_key = self._key(robots[0])
         return out
+
+    @staticmethod
+    def _key(r: dict[str, Any]) -> tuple[Any, ...]:
+        b = r.get("battery_pct")
+        return (r["state"], tuple(r["lights"]), None if b is None else int(b), tuple(r["commands"]),
+                r["recovery"], r["available"])
 
     def _deltas(self) -> list[dict[str, Any]]:
         m = self.manager
@@ -337,6 +348,13 @@ class CourierChannel(StreamSource):
                 rec = m.store.get_robot(e.robot_id)
                 msg["robot"] = m.robot_public(rec) if rec is not None else None
             out.append(msg)
+        if self.app == "tablet" and self.robot_id is not None:
+            rec = m.store.get_robot(self.robot_id)
+            if rec is not None:
+                rp = m.robot_public(rec)
+                if self._key(rp) != self._robot_key:
+                    self._robot_key = self._key(rp)
+                    out.append({"type": "robot", "t_unix_s": time.time(), "robot": rp})
         return out
 
     async def snapshot(self) -> dict[str, Any]:

@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 
 from app.api.auth import Role, issue_token
 from app.coordinator.courier.machine import Observation
@@ -250,3 +251,27 @@ def test_the_service_resumes_after_an_api_restart(tmp_path):
         assert v["state"] == "awaiting_receiver" and v["since_unix_s"] == since
         assert c.post(f"/api/v1/courier/visits/{vid}/accept", headers=bearer(OPERATOR)).json()["state"] == \
             "accepted"
+
+
+def test_the_tablet_channel_follows_its_robot_lights(courier):
+    c = courier.client
+    robot = courier.add("robot-1")
+    c.get("/api/v1/courier/robots", headers=bearer())
+    tablet = issue_token(c.app.state.store, "courier-tablet:robot-1", Role.SERVICE)[0]
+    with c.websocket_connect(f"/api/v1/courier/channel?app=tablet&robot_id=robot-1&token={tablet}") as ws:
+        snap = ws.receive_json()
+        assert snap["type"] == "snapshot" and [r["robot_id"] for r in snap["robots"]] == ["robot-1"]
+        assert snap["robots"][0]["lights"] == []
+        robot.control = {"state": "idle", "lights": ["hazard"]}
+        msg = ws.receive_json()
+        assert msg["type"] == "robot" and msg["robot"]["lights"] == ["hazard"]
+        ws.close()
+        _wait_streams_closed(c)
+    url = f"/api/v1/courier/channel?app=tablet&robot_id=ghost&token={tablet}"
+    with c.websocket_connect(url) as ws, pytest.raises(WebSocketDisconnect) as closed:
+        ws.receive_json()
+    assert closed.value.code == 4404
+    url = f"/api/v1/courier/channel?app=lobby&token={tablet}"
+    with c.websocket_connect(url) as ws, pytest.raises(WebSocketDisconnect) as closed:
+        ws.receive_json()
+    assert closed.value.code == 1008
