@@ -35,6 +35,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_PERSIST_INTERVAL_S``        ``fleet.persist_interval_s``                2.0
 ``CLOUDNAV_HEALTH_TIMEOUT_S``          ``fleet.health_timeout_s``                  2.0
 ``CLOUDNAV_COMMAND_TIMEOUT_S``         ``fleet.command_timeout_s``                 5.0
+``CLOUDNAV_PKI_LOCK_TIMEOUT_S``        ``fleet.pki_lock_timeout_s``                5.0
 ``CLOUDNAV_RISKMAP_MAX_CELLS``         ``riskmap.max_cells``                       4 000 000
 ``CLOUDNAV_RISKMAP_MAX_AREA_KM2``      ``riskmap.max_area_km2``                    400
 ``CLOUDNAV_RISKMAP_MAX_SAMPLES``       ``riskmap.max_samples``                     1 000 000
@@ -197,6 +198,11 @@ class FleetSettings(BaseSettings):
     persist_interval_s: float = Field(default=2.0, gt=0)
     health_timeout_s: float = Field(default=2.0, gt=0)
     command_timeout_s: float = Field(default=5.0, gt=0, le=60)
+    pki_lock_timeout_s: float = Field(
+        default=5.0, gt=0, le=120,
+        description="the longest an enrolment or revocation waits for the CA folder's lock (held by another "
+                    "process's `cloudnav agent enroll`): then 503 pki_locked",
+    )
     ws_min_interval_s: float = Field(
         default=0.05, ge=0, description="per-vehicle throttle of the fleet stream (at most 20 updates/s)"
     )

@@ -46,7 +46,7 @@ from app.coordinator.exceptions import (
     VehicleUnavailable,
 )
 from app.fleet.bus import BusError
-from app.fleet.pki import AgentAlreadyEnrolled, AgentNotEnrolled, AgentRevoked, PkiError
+from app.fleet.pki import AgentAlreadyEnrolled, AgentNotEnrolled, AgentRevoked, PkiError, PkiLocked
 from app.navigation.exceptions import (
     GoalBlocked,
     InvalidParameter,
@@ -214,6 +214,7 @@ DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]
     AgentAlreadyEnrolled: (409, "agent_already_enrolled"),
     AgentRevoked: (409, "agent_revoked"),
     AgentNotEnrolled: (404, "agent_not_enrolled"),
+    PkiLocked: (503, "pki_locked"),
     PkiError: (503, "pki_unavailable"),
     # app.fleet.bus: the session is closed (Zenoh off, or the router re-opening after an enrolment)
     BusError: (503, "bus_unavailable"),

@@ -81,6 +81,10 @@ class AgentNotEnrolled(PkiError):
     """No enrolment under that agent id."""
 
 
+class PkiLocked(PkiError):
+    """Another process held the CA folder's lock for longer than :attr:`Pki.lock_timeout_s`."""
+
+
 @dataclass(frozen=True)
 class Enrolment:
     """One agent's record in the CA: who, which kind, which certificate, revoked or not."""
@@ -193,8 +197,9 @@ class Pki:
     """The CA folder: ``ca.pem``/``ca.key``, ``router.pem``/``router.key``, ``cloud.pem``/``cloud.key``,
     ``agents.json``."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, lock_timeout_s: float = 5.0) -> None:
         self.root = root
+        self.lock_timeout_s = lock_timeout_s  # the longest a caller waits for another process's lock
 
     # ------------------------------------------------------------------------------------- paths
     @property
@@ -226,7 +231,16 @@ class Pki:
         self.root.mkdir(parents=True, exist_ok=True)
         os.chmod(self.root, 0o700)
         with open(self.root / ".lock", "a+") as fh:
-            fcntl.flock(fh, fcntl.LOCK_EX)
+            deadline = time.monotonic() + self.lock_timeout_s
+            while True:  # bounded: a hung `cloudnav agent enroll` must not hang the API's enrol and revoke
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() >= deadline:
+                        raise PkiLocked(f"the CA folder {self.root} is locked by another process (waited "
+                                        f"{self.lock_timeout_s:g} s)") from None
+                    time.sleep(0.02)
             try:
                 yield
             finally:

@@ -65,7 +65,7 @@ class FleetService:
         self._pending_events: list[EventRecord] = []
         self._event_listeners: list[EventListener] = []
         self.telemetry_count = 0
-        self.pki = Pki(settings.data_dir / "pki")
+        self.pki = Pki(settings.data_dir / "pki", lock_timeout_s=settings.fleet.pki_lock_timeout_s)
         self._pki_fingerprint = ""
         self._reload_lock = threading.Lock()
         self._spoof_alerted: dict[tuple[str, str], float] = {}

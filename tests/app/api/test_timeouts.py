@@ -131,3 +131,28 @@ def test_a_pool_with_no_free_connection_is_the_same_503():
     from app.api.errors import EXCEPTION_HANDLERS
 
     assert EXCEPTION_HANDLERS[PoolTimeout].__name__ == "_store_unavailable"
+
+
+def test_a_ca_folder_locked_by_another_process_is_a_503_pki_locked_within_the_setting(tmp_path):
+    """``cloudnav agent enroll`` in another process holds the CA folder's lock (here: this test holds it):
+    an enrolment through the API waits ``fleet.pki_lock_timeout_s``, then answers 503 ``pki_locked``; it
+    waited for ever before (a blocking ``flock``)."""
+    import fcntl
+
+    settings = offline_settings(tmp_path)
+    settings.fleet = FleetSettings(pki_lock_timeout_s=0.3)
+    with TestClient(create_app(settings)) as client:
+        pki = client.app.state.fleet.pki
+        pki.ensure()  # the CA exists, as after any first start
+        with open(pki.root / ".lock", "a+") as held:
+            fcntl.flock(held, fcntl.LOCK_EX)
+            t0 = time.monotonic()
+            r = client.post("/api/v1/agents/uav-7/enrol", json={"kind": "uav"}, headers=bearer())
+            took = time.monotonic() - t0
+            fcntl.flock(held, fcntl.LOCK_UN)
+        assert r.status_code == 503, r.text
+        err = r.json()["error"]
+        assert err["code"] == "pki_locked" and "locked by another process" in err["message"]
+        assert 0.3 <= took < 0.3 + SLACK_S, took
+        r = client.post("/api/v1/agents/uav-7/enrol", json={"kind": "uav"}, headers=bearer())
+        assert r.status_code == 201, r.text  # the lock released: the same request works
