@@ -352,3 +352,39 @@ def test_multimedia_chosen_on_the_guide_appears_on_the_screen(museum, browser, s
         guide_w.close()
         screen_w.close()
         back_to_start(museum)
+
+
+def test_a_dropped_channel_shows_connection_lost_and_reconnects_by_itself(museum, browser, shots):
+    import re
+
+    watched = Watched(browser, 1024, 768)
+    routes: list[Any] = []
+    allow = {"connect": True}
+
+    def channel(ws) -> None:  # the page's WebSocket to the Virgil channel, through the test
+        if allow["connect"]:
+            ws.connect_to_server()
+            routes.append(ws)
+        else:
+            ws.close(code=1011, reason="the test drops the link")
+
+    try:
+        page = watched.page
+        page.route_web_socket(re.compile(r".*/api/v1/virgil/channel.*"), channel)
+        open_guide(watched, museum)
+        lost = page.locator('[data-testid="connection-lost"]')
+        assert lost.is_hidden()
+        allow["connect"] = False
+        routes[-1].close(code=1011, reason="the test drops the link")
+        lost.wait_for(state="visible", timeout=10_000)
+        assert "Connection lost" in lost.inner_text() and "guide channel" in lost.inner_text()
+        assert page.locator('[data-testid="link"]').inner_text() == "offline"
+        page.screenshot(path=str(shots / "virgil-guide-connection-lost.png"))
+        allow["connect"] = True
+        lost.wait_for(state="hidden", timeout=20_000)
+        page.wait_for_selector('[data-testid="link"]:has-text("live")', timeout=5_000)
+        assert len(routes) >= 2  # it opened the channel again by itself
+        # what the browser logs about the dropped WebSocket is the point of this test
+        watched.check(museum, allow=("WebSocket",))
+    finally:
+        watched.close()

@@ -183,8 +183,10 @@ function drawMap() {
     ctx.restore();
   }
   // the stops
+  const nav = st.nav;
   // the stops: a dot each, and its name where it overlaps no other name (right, left, above, below; else none)
   const boxes = [];
+  if (nav.scan) { const [u, v] = toPx(nav.scan.pose.x_m, nav.scan.pose.y_m); boxes.push([u - 12, v - 12, 24, 24]); }
   ctx.font = "600 12px system-ui, sans-serif";
   for (const sp of st.catalogue ? st.catalogue.stops : []) {
     const [u, v] = toPx(sp.x_m, sp.y_m);
@@ -198,7 +200,6 @@ function drawMap() {
     ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(free[0], free[1], tw, th);
     ctx.fillStyle = "#0d2740"; ctx.fillText(sp.name, free[0] + 3, free[1] + 13);
   }
-  const nav = st.nav;
   const path = nav.path && nav.path.status === "active" ? nav.path.waypoints_xy_m : [];
   if (path.length > 1) {
     ctx.strokeStyle = "#1565c0"; ctx.lineWidth = 3; ctx.beginPath();
@@ -278,7 +279,7 @@ mapCanvas.addEventListener("wheel", (e) => {
 function setPoseMode(on) {
   st.poseMode = on;
   $("pose-mode").setAttribute("aria-pressed", String(on));
-  $("pose-mode").textContent = on ? "Cancel initial pose" : "Set initial pose";
+  $("pose-mode").textContent = on ? "Cancel" : "Initial pose";
   mapCanvas.classList.toggle("vg-posing", on);
   $("map-hint").textContent = on ? "Press where the robot really is and drag towards where it faces."
     : "Tap the map to send the robot there.";
