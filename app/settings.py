@@ -313,7 +313,8 @@ class CourierSettings(BaseSettings):
     paused_s: float = Field(default=60.0, gt=0, description="paused; then back to dock")
     recovery_s: float = Field(default=60.0, gt=0, description="recovery that does not end; blocked")
     blocked_alert_s: float = Field(default=120.0, gt=0,
-                                   description="blocked: the visit fails and the alert repeats this often")
+                                   description="blocked or off the link this long: the visit fails (blocked: "
+                                               "the alert repeats this often)")
     docking_s: float = Field(default=90.0, gt=0, description="docking that does not end; blocked")
     arrived_dwell_s: float = Field(default=5.0, ge=0, description="at the office before going back")
     robot_wait_s: float = Field(default=300.0, gt=0,

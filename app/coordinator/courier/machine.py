@@ -136,7 +136,7 @@ class Timeouts:
     start_s: float = 60.0  # ready without Start -> returning (scenario 1 of §9.2.3)
     paused_s: float = 60.0  # paused -> returning (scenario 2)
     recovery_s: float = 60.0  # recovery that does not end -> blocked
-    blocked_alert_s: float = 120.0  # blocked: the visit fails, the alert is repeated this often
+    blocked_alert_s: float = 120.0  # blocked or off the link: the visit fails, the alert repeats this often
     docking_s: float = 90.0  # docking that does not end -> blocked
     arrived_dwell_s: float = 5.0  # arrived -> returning (or the next visit)
     robot_wait_s: float = 300.0  # waiting_for_robot -> failed
@@ -293,6 +293,8 @@ ROBOT_TRANSITIONS: tuple[Transition, ...] = (
     *(Transition(s, "telemetry", R.UNAVAILABLE, "link_bad", ("remember", "stop", "why_link", "alert_link"))
       for s in _LINKED),
     Transition(R.UNAVAILABLE, "telemetry", None, "link_back", ("regoal", "clear_reason")),
+    # off the link so long that the visitor cannot wait: the visit fails, the robot goes home once back
+    Transition(R.UNAVAILABLE, TIMEOUT, R.UNAVAILABLE, "has_visit", ("lost_visit",)),
     # battery rule: a docked robot below the threshold stays docked, unavailable; back above the hysteresis
     Transition(R.DOCKED, "telemetry", R.UNAVAILABLE, "battery_low", ("why_battery",)),
     Transition(R.UNAVAILABLE, "telemetry", R.DOCKED, "battery_back", ("clear_reason",)),
@@ -340,7 +342,7 @@ ROBOT_TRANSITIONS: tuple[Transition, ...] = (
 #: states with a time-out, and which :class:`Timeouts` field gives its length
 STATE_TIMEOUTS: Mapping[RobotState, str] = MappingProxyType({
     R.READY: "start_s", R.PAUSED: "paused_s", R.RECOVERY: "recovery_s", R.BLOCKED: "blocked_alert_s",
-    R.DOCKING: "docking_s", R.ARRIVED: "arrived_dwell_s",
+    R.DOCKING: "docking_s", R.ARRIVED: "arrived_dwell_s", R.UNAVAILABLE: "blocked_alert_s",
 })
 
 #: states a robot may be given a visit in (idle: docked, just arrived, on its way back)
@@ -427,6 +429,16 @@ def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
         return replace(new, visit_id=None, office=None), _visit(old, "cancelled", "Start was not pressed")
     if name == "cancel_visit_paused":
         return replace(new, visit_id=None, office=None), _visit(old, "cancelled", "paused too long")
+    if name == "lost_visit":
+        home = old.resume not in (None, R.DOCKED, R.DOCKING, R.RETURNING, R.UNAVAILABLE, R.BLOCKED)
+        back = replace(new, visit_id=None, office=None)
+        if home:
+            back = replace(back, resume=R.RETURNING, goal=p.pre_dock)
+        return back, [*_visit(old, "failed", "the robot lost its link to the cloud"),
+                      Action("alert", {"to": "receiver", "message": "the robot lost its connection: please "
+                                       "come to meet your visitor"}),
+                      Action("alert", {"to": "operator", "message": f"{old.robot_id} has been off the link "
+                                       "too long: its visit failed"})]
     if name == "fail_visit":
         return replace(new, visit_id=None, office=None), _visit(old, "failed", "the robot is blocked")
     if name == "visit_escorting":

@@ -300,3 +300,15 @@ def test_assignment_takes_the_nearest_available_robot_and_says_why_not_the_other
     rid, _ = assign_robot([far, replace(mid, service=replace(mid.service, link_ok=False))], CTX)
     assert rid == "r-far"
     assert assign_robot([near, busy], CTX) == (None, {"r-near": "battery", "r-busy": "busy"})
+
+
+def test_a_robot_off_the_link_too_long_fails_its_visit_and_goes_home_when_back():
+    s, _ = step(svc(R.ESCORTING, goal=OFFICE), tel(link_ok=False), CTX, 101.0)
+    assert step(s, Ev(TIMEOUT), CTX, 101.0 + 39.0) == (s, [])
+    s, acts = step(s, Ev(TIMEOUT), CTX, 101.0 + 40.0)
+    assert s.state is R.UNAVAILABLE and s.visit_id is None and s.resume is R.RETURNING
+    assert acts[0].params == {"visit_id": "v1", "event": "failed", "reason": "the robot lost its link to the "
+                              "cloud"} and {a.params["to"] for a in acts[1:]} == {"receiver", "operator"}
+    assert step(s, Ev(TIMEOUT), CTX, 500.0) == (s, [])  # no visit any more: nothing repeats
+    s, acts = step(s, tel(), CTX, 600.0)
+    assert s.state is R.RETURNING and acts[0].params["pose"] == PRE
