@@ -28,6 +28,7 @@ import logging
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+import zenoh
 from fastapi import status
 from fastapi.exceptions import RequestValidationError, WebSocketRequestValidationError
 from fastapi.responses import JSONResponse
@@ -216,8 +217,10 @@ DOMAIN_ERRORS: dict[type[Exception], tuple[int, str | Callable[[Exception], str]
     AgentNotEnrolled: (404, "agent_not_enrolled"),
     PkiLocked: (503, "pki_locked"),
     PkiError: (503, "pki_unavailable"),
-    # app.fleet.bus: the session is closed (Zenoh off, or the router re-opening after an enrolment)
+    # app.fleet.bus: the session is closed (Zenoh off, or the router re-opening after an enrolment), or
+    # Zenoh itself failed (the router could not re-open on its port within its 3 s)
     BusError: (503, "bus_unavailable"),
+    zenoh.ZError: (503, "bus_unavailable"),
 }
 
 #: The code of an HTTPException that names none, by status.

@@ -156,3 +156,16 @@ def test_a_ca_folder_locked_by_another_process_is_a_503_pki_locked_within_the_se
         assert 0.3 <= took < 0.3 + SLACK_S, took
         r = client.post("/api/v1/agents/uav-7/enrol", json={"kind": "uav"}, headers=bearer())
         assert r.status_code == 201, r.text  # the lock released: the same request works
+
+
+def test_a_router_that_cannot_re_open_is_a_503_bus_unavailable(client, monkeypatch):
+    """An enrolment re-opens the router (bounded: 3 s for its port); if Zenoh fails, 503, not a 500."""
+    fleet = client.app.state.fleet
+
+    def fails() -> None:
+        raise zenoh.ZError("cannot bind tls/127.0.0.1:7447")
+
+    monkeypatch.setattr(fleet, "reload_access_control", fails)
+    r = client.post("/api/v1/agents/uav-8/enrol", json={"kind": "uav"}, headers=bearer())
+    assert r.status_code == 503, r.text
+    assert r.json()["error"]["code"] == "bus_unavailable"
