@@ -388,3 +388,73 @@ def test_a_dropped_channel_shows_connection_lost_and_reconnects_by_itself(museum
         watched.check(museum, allow=("WebSocket",))
     finally:
         watched.close()
+
+
+def test_holding_a_teleop_button_by_touch_moves_and_lifting_the_finger_stops(museum, browser):
+    watched = Watched(browser, 390, 844)  # a phone: touch events, no mouse
+    try:
+        page = open_guide(watched, museum)
+        _, _, th0 = pose(museum)
+        btn = page.locator('[data-testid="teleop-left"]')
+        btn.scroll_into_view_if_needed()
+        box = btn.bounding_box()
+        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        cdp = watched.ctx.new_cdp_session(page)
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [{"x": x, "y": y}]})
+        time.sleep(2.0)
+        assert page.evaluate("() => document.body.dataset.teleop") == "held"
+        assert session(museum)["mode"] == "teleop"
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+        page.wait_for_function("() => document.body.dataset.teleop === 'released' && "
+                               "document.body.dataset.lastStopStatus === '200'", timeout=10_000)
+        _, _, th1 = pose(museum)
+        assert abs(math.remainder(th1 - th0, 2 * math.pi)) > 0.2, "the robot did not turn while touched"
+        time.sleep(0.8)
+        _, _, th2 = pose(museum)
+        time.sleep(1.5)
+        _, _, th3 = pose(museum)
+        assert abs(math.remainder(th3 - th2, 2 * math.pi)) < 0.1, "still turning after the finger lifted"
+        assert session(museum)["mode"] == "stopped"
+        watched.check(museum)
+    finally:
+        watched.close()
+        back_to_start(museum)
+
+
+def test_initial_pose_by_press_and_drag_and_the_camera_pan(museum, browser):
+    watched = Watched(browser, 1024, 768)
+    try:
+        page = open_guide(watched, museum)
+        x, y, th = pose(museum)  # where the robot believes it is: re-initialising there is harmless
+        page.click('[data-testid="pose-mode"]')
+        assert page.locator('[data-testid="pose-mode"]').get_attribute("aria-pressed") == "true"
+        box = page.locator("#map").bounding_box()
+        u0, v0 = page.evaluate(f"() => window.virgilGuide.toPx({x}, {y})")
+        x1, y1 = x + 2 * math.cos(th), y + 2 * math.sin(th)
+        u1, v1 = page.evaluate(f"() => window.virgilGuide.toPx({x1}, {y1})")
+        page.mouse.move(box["x"] + u0, box["y"] + v0)
+        page.mouse.down()
+        page.mouse.move(box["x"] + u1, box["y"] + v1, steps=8)
+        page.mouse.up()
+        page.wait_for_function("() => document.body.dataset.lastInitialPoseStatus === '200'", timeout=10_000)
+        ip = session(museum)["initial_pose"]
+        assert math.hypot(ip[0] - x, ip[1] - y) < 0.2, (ip, (x, y))
+        assert abs(math.remainder(ip[2] - th, 2 * math.pi)) < 0.15, (ip, th)
+        assert page.locator('[data-testid="pose-mode"]').get_attribute("aria-pressed") == "false"
+        # pan the camera left: the session and then the frames say so
+        page.click('button[aria-label="Turn the camera left"]')
+        page.wait_for_function("() => document.body.dataset.lastCameraStatus === '200'", timeout=10_000)
+        assert abs(session(museum)["pan_rad"] - 0.3) < 1e-6
+
+        def panned() -> bool:
+            r = museum.http.get(f"/api/v1/robots/{ROBOT}/camera.jpg")
+            return r.status_code == 200 and abs(float(r.headers["X-Frame-Pan"]) - 0.3) < 0.01
+
+        wait_until(panned, 10, 0.2, "a camera frame panned 0.3 rad")
+        page.click('button[aria-label="Point the camera straight ahead"]')
+        page.wait_for_function("() => document.body.dataset.lastCameraStatus === '200'", timeout=10_000)
+        wait_until(lambda: abs(session(museum)["pan_rad"]) < 1e-6, 5, 0.1, "the camera centred")
+        watched.check(museum)
+    finally:
+        watched.close()
+        back_to_start(museum)

@@ -372,9 +372,18 @@ window.addEventListener("resize", scheduleDraw);
 const SPEED = { v: 0.3, w: 0.5 };   // m/s, rad/s: within the API's limits (0.4, 0.5)
 const STEP_S = 0.6, REPEAT_MS = 300;   // each command lasts STEP_S; repeated while held (the dead-man time)
 let held = null;
+let inflight = null;   // the teleop step on its way: no second one is sent meanwhile (a slow link does not queue them)
 function teleopStep(b) {
-  command("teleoperation", "teleop", { v_mps: SPEED.v * Number(b.dataset.v), w_radps: SPEED.w * Number(b.dataset.w),
-                                       duration_s: STEP_S });
+  if (inflight) return;
+  inflight = command("teleoperation", "teleop", { v_mps: SPEED.v * Number(b.dataset.v),
+                                                  w_radps: SPEED.w * Number(b.dataset.w), duration_s: STEP_S })
+    .finally(() => { inflight = null; });
+}
+/** Stop at once, and once more after a teleop step that was still on its way (it may reach the robot later). */
+async function stopNow(what) {
+  const pending = inflight;
+  const done = command(what, "stop");
+  if (pending) { await pending; await done; await command(what, "stop"); }
 }
 function press(b, e) {
   if (held) release(false);
@@ -390,7 +399,7 @@ function release(sendStop = true) {
   held.b.classList.remove("vg-held");
   held = null;
   document.body.dataset.teleop = "released";
-  if (sendStop) command("stop", "stop");
+  if (sendStop) stopNow("stop");
 }
 for (const b of document.querySelectorAll(".vg-dir")) {
   b.addEventListener("pointerdown", (e) => press(b, e));
@@ -404,7 +413,7 @@ for (const b of document.querySelectorAll(".vg-dir")) {
 window.addEventListener("blur", () => release());
 document.addEventListener("visibilitychange", () => { if (document.hidden) release(); });
 
-$("stop").addEventListener("click", () => { release(false); command("STOP", "stop"); });
+$("stop").addEventListener("click", () => { release(false); stopNow("STOP"); });
 
 // the camera's pan/tilt
 const PT_STEP = 0.3;
