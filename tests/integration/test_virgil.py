@@ -207,15 +207,37 @@ def test_teleoperation_toward_a_wall_stops_before_it_and_stop_stops_at_once(muse
         wait_until(lambda: [m for m in list(guide.messages) if m.get("type") == "obstacles"
                             and m["too_close"]], 5, 0.05, "the obstacle panel says too close")
         # stop at once: backing away from the wall (the obstacle rule does not hold a reverse), then stop
-        museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop", json={"v_mps": -0.2, "duration_s": 3.0})
-        wait_until(lambda: _telemetry(museum)["v_mps"] < -0.15, 5, 0.02, "backing at 0.2 m/s")
+        museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop", json={"v_mps": -0.15, "duration_s": 3.0})
+        wait_until(lambda: _telemetry(museum)["v_mps"] < -0.12, 5, 0.02, "backing at 0.15 m/s")
         t_stop = time.monotonic()
         r = museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/stop")
         assert r.status_code == 200 and r.json()["mode"] == "stopped"
         wait_until(lambda: abs(_telemetry(museum)["v_mps"]) < 0.02, 3, 0.02, "stopped")
         dt = time.monotonic() - t_stop
         print(f"virgil: stop -> speed < 0.02 m/s in {dt:.2f} s (POST answered after the agent's ack)")
-        assert dt < 0.5 + 0.15  # 0.4 s of braking at 0.5 m/s^2 plus one telemetry period and the round trip
+        assert dt < 0.6  # 0.3 s of braking at 0.5 m/s^2, the command's round trip, a telemetry period (0.1 s)
         assert guide.named("stopped")
     finally:
         guide.close()
+
+
+def test_pan_turns_the_camera_and_the_initial_pose_reaches_the_localisation(museum):
+    r = museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/camera", json={"pan_rad": 1.2, "tilt_rad": -0.1})
+    assert r.status_code == 200 and r.json()["pan_rad"] == 1.2
+    wait_until(lambda: museum.http.get(f"/api/v1/robots/{ROBOT}/camera.jpg").headers.get("x-frame-pan")
+               == "1.200000", 5, 0.05, "a frame taken with the new pan")
+    museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/camera", json={"pan_rad": 0.0})
+    tel = _telemetry(museum)
+    x, y = tel["x_m"] + 0.6, tel["y_m"]  # the guide says: it is 0.6 m east of where it thinks
+    if _clearance_m(x, y) < 0.3:
+        x = tel["x_m"] - 0.6
+    r = museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/initial-pose",
+                         json={"x_m": x, "y_m": y, "theta_rad": tel["theta_rad"]})
+    assert r.status_code == 200, r.text
+    assert r.json()["initial_pose"][:2] == [x, y] and r.json()["mode"] == "idle"
+    def at_guide_pose() -> bool:
+        t = _telemetry(museum)
+        return math.hypot(t["x_m"] - x, t["y_m"] - y) < 0.1
+
+    wait_until(at_guide_pose, 2, 0.02, "the estimate at the guide's pose")
+    # the simulator's localisation then corrects itself toward the true pose (fixes every 1 s, gain 0.5)
