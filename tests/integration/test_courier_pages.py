@@ -244,6 +244,15 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     tablet.open("/courier/tablet/", tokens["tablet"], f"&robot={RID}")
     k, r, t = kiosk.page, receiver.page, tablet.page
     t.locator('[data-testid="state"][data-state="docked"]').wait_for(timeout=10_000)
+    # what the tablet showed over time: its service states and its lights
+    t.evaluate("""() => {
+      window.__states = []; window.__lights = new Set();
+      new MutationObserver(() => window.__states.push(document.getElementById('state').dataset.state))
+        .observe(document.getElementById('state'), { attributes: true, attributeFilter: ['data-state'] });
+      new MutationObserver(() => { const v = document.getElementById('robot-top').dataset.lights;
+                                   if (v) window.__lights.add(v); })
+        .observe(document.getElementById('robot-top'), { attributes: true, attributeFilter: ['data-lights'] });
+    }""")
 
     # the visitor registers, asking for the robot
     k.fill("#visitor-name", "Grace Hopper")
@@ -262,7 +271,7 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     # Ada's phone shows the visitor with Accept / Decline and the time-out
     visit_card = r.locator('li.card[data-state="awaiting_receiver"]')
     visit_card.wait_for(timeout=10_000)
-    assert "Grace Hopper is at the reception" in visit_card.inner_text()
+    assert "Grace Hopper asks for you and would like the robot to bring them" in visit_card.inner_text()
     assert int(visit_card.get_by_test_id("answer-countdown").get_attribute("data-left")) > 90
     assert visit_card.get_by_test_id("accept").bounding_box()["height"] >= 56
     r.screenshot(path=str(shots / "courier-receiver-notified-phone.png"), full_page=True)
@@ -276,8 +285,9 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     k.screenshot(path=str(shots / "courier-kiosk-robot-coming-tablet.png"))
 
     # the tablet: coming to the reception, then ready with Start enabled
-    t.locator('[data-testid="state"][data-state="going_to_ready"]').wait_for(timeout=15_000)
-    assert "reception" in t.get_by_test_id("dest").inner_text() or "Ada" in t.get_by_test_id("dest").inner_text()
+    t.locator('[data-testid="state"]:is([data-state="going_to_ready"], [data-state="ready"])').wait_for(
+        timeout=15_000)
+    assert "going_to_ready" in t.evaluate("() => window.__states"), "the tablet never showed the robot coming"
     t.locator('[data-testid="state"][data-state="ready"]').wait_for(timeout=90_000)
     assert t.get_by_test_id("cmd-start").is_enabled()
     assert t.get_by_test_id("cmd-home").is_enabled()
@@ -290,9 +300,6 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     assert "Start" in k.get_by_test_id("wait-robot").inner_text()
 
     # Start: escorting; the kiosk and the phone follow
-    t.evaluate("() => { window.__lights = new Set(); new MutationObserver(() => { const v = "
-               "document.getElementById('robot-top').dataset.lights; if (v) window.__lights.add(v); })"
-               ".observe(document.getElementById('robot-top'), { attributes: true }); }")
     t.get_by_test_id("cmd-start").click()
     t.locator('[data-testid="state"][data-state="escorting"]').wait_for(timeout=10_000)
     assert t.get_by_test_id("cmd-pause").is_enabled() and t.get_by_test_id("cmd-home").is_enabled()
@@ -312,8 +319,9 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     t.screenshot(path=str(shots / "courier-tablet-paused-tablet.png"))
     t.get_by_test_id("cmd-resume").click()
     t.locator('[data-testid="state"][data-state="escorting"]').wait_for(timeout=10_000)
+    # the robot's lights (computed on board, §9.2.1) were drawn: it brakes on Pause and before Ready, turns
     seen = t.evaluate("() => [...(window.__lights || [])]")
-    print(f"lights seen on the tablet while escorting: {seen}")
+    assert seen, "no light signal drawn on the tablet while the robot started, paused and resumed"
 
     # Home: the visit is cancelled, the robot goes back
     t.get_by_test_id("cmd-home").click()
@@ -323,3 +331,29 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
         w.clean()
         w.close()
     back_home(s)
+
+
+def test_pages_say_connection_lost_and_reconnect_by_themselves(courier_system, tokens, browser, shots):
+    """The API stops (the WebSockets drop): each page says so plainly, and when the API is back it reconnects
+    by itself and shows the service again from a fresh snapshot. Last of the module: it restarts the API."""
+    s = courier_system
+    pages = [Watched(browser, s, "tablet"), Watched(browser, s, "phone")]
+    pages[0].open("/courier/tablet/", tokens["tablet"], f"&robot={RID}")
+    pages[1].open("/courier/kiosk/", tokens["kiosk"])
+    t, k = pages[0].page, pages[1].page
+    t.locator('[data-testid="state"][data-state="docked"]').wait_for(timeout=10_000)
+    s.procs["api"].stop()
+    for p in (t, k):
+        p.get_by_test_id("conn").filter(has_text="Connection lost").wait_for(timeout=15_000)
+    t.screenshot(path=str(shots / "courier-tablet-connection-lost-tablet.png"))
+    k.screenshot(path=str(shots / "courier-kiosk-connection-lost-phone.png"))
+    s.start_api()
+    for p in (t, k):
+        p.wait_for_selector('body[data-live="1"]', timeout=60_000)
+        assert p.get_by_test_id("conn").is_hidden()
+    t.locator('[data-testid="state"][data-state]').wait_for(timeout=10_000)
+    k.get_by_test_id("service").filter(has_text="Escort robot").wait_for(timeout=30_000)
+    for w in pages:
+        # while the API was down the browser logged the refused reconnections; nothing else
+        w.clean(expected=("WebSocket", "ERR_CONNECTION_REFUSED", "Failed to load resource"))
+        w.close()

@@ -13,8 +13,8 @@ const STATE_TEXT = {
   registered: "is at the reception", awaiting_receiver: "is at the reception and asks for you",
   accepted: "is coming to you on their own", waiting_for_robot: "is waiting at the reception for the robot",
   escorting: "is following the robot to your office", arrived: "has arrived at your office",
-  declined: "— you declined", no_answer: "— no answer was given in time", cancelled: "— the visit was cancelled",
-  failed: "— the robot could not bring them",
+  declined: "was told you are not available", no_answer: "was told you are not available (no answer in time)",
+  cancelled: "no longer waits: the visit was cancelled", failed: "could not be brought by the robot",
 };
 
 // ---------------------------------------------------------------------------------------- who am I
@@ -63,14 +63,14 @@ function progress(v) {
 function card(v) {
   const li = el("li", "", { className: "card", dataset: { visit: v.id, state: v.state } });
   li.append(el("h3", v.state === "awaiting_receiver" || v.state === "registered"
-    ? `${v.visitor_name} is at the reception` : v.visitor_name));
+    ? "A visitor is at the reception" : v.visitor_name));
   let text = STATE_TEXT[v.state] || v.state;
-  if (v.state === "awaiting_receiver") text = `asks for you${v.alone ? " and can walk alone" : " and would like the robot to bring them"}.`;
+  if (v.state === "awaiting_receiver") text = `asks for you${v.alone ? " and can walk to your office alone" : " and would like the robot to bring them"}`;
   if (v.state === "waiting_for_robot" && v.robot_id) {
     const r = st.robots.get(v.robot_id);
     text = `is waiting at the reception: the robot is ${r ? ROBOT_STATE[r.state] || r.state : "on its way"}`;
   }
-  if (VISIT_TERMINAL.has(v.state) && v.reason) text += ` (${v.reason})`;
+  text = `${v.visitor_name} ${text}${VISIT_TERMINAL.has(v.state) && v.reason ? ` (${v.reason})` : ""}.`;
   li.append(el("p", text, { className: "state", "data-testid": "visit-state" }));
   if (v.state === "awaiting_receiver") {
     const cd = el("div", "", { className: "countdown", "data-testid": "answer-countdown" });

@@ -38,7 +38,9 @@ function render() {
     ? (UNAVAILABLE[r.reason] || UNAVAILABLE[r.unavailable_reason] || r.reason || "") : "";
   $("state").textContent = title;
   $("state").dataset.state = r.state;
-  $("tablet-msg").textContent = st.msg || (why ? `${sub ? sub + " " : ""}(${why})` : sub);
+  // the state's own words; a notification of the service adds to them unless it says the same ("press Start")
+  const note = st.msg && r.state !== "ready" ? ` ${st.msg.charAt(0).toUpperCase()}${st.msg.slice(1)}.` : "";
+  $("tablet-msg").textContent = (why ? `${sub ? sub + " " : ""}(${why})` : sub) + note;
   const v = st.visit && st.visit.id === r.visit_id ? st.visit : null;
   if (v) {
     $("dest").textContent = `${v.receiver_name || v.receiver_id}${v.office ? ", " + v.office : ""}`;
@@ -48,8 +50,9 @@ function render() {
   } else if (r.state === "going_to_ready") {
     $("dest").textContent = "the reception"; $("dest-sub").textContent = "";
   } else {
-    $("dest").textContent = "–"; $("dest-sub").textContent = "";
+    $("dest").textContent = ""; $("dest-sub").textContent = "";
   }
+  $("dest-box").hidden = !$("dest").textContent;
   for (const b of document.querySelectorAll("button.cmd")) b.disabled = !(r.commands || []).includes(b.dataset.cmd);
   $("battery").textContent = r.battery_pct == null ? "battery –" : `battery ${Math.round(r.battery_pct)} %`;
   $("link").textContent = r.link_ok ? "connected" : "connection problem";

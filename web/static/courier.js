@@ -115,7 +115,7 @@ export function countdown(box, deadline, totalS, onZero) {
   box.append(bar, text);
   let done = false;
   function tick() {
-    const left = Math.max(0, deadline - serverNow());
+    const left = Math.min(totalS, Math.max(0, deadline - serverNow()));   // the clock offset is an estimate
     const share = totalS > 0 ? Math.min(1, left / totalS) : 0;
     fill.style.width = `${(share * 100).toFixed(1)}%`;   // CSSOM, allowed by the CSP (no inline style attribute)
     bar.setAttribute("aria-valuenow", String(Math.ceil(left)));
