@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 
@@ -20,9 +22,9 @@ DOCK = (-1.1, 7.3, 0.0)  # dock-1 of data/courier/directory.json
 RECEIVER = "bruno-ferri"  # office at (4.3, 4.6), ~6 m from the reception
 
 
-@pytest.fixture
-def courier_system(tmp_path, redis_url, datasets):
-    s = System(tmp_path, redis_url)
+@contextmanager
+def _courier_system(root, redis_url, datasets, *, through_emulator: bool = False) -> Iterator[System]:
+    s = System(root, redis_url)
     s.env["CLOUDNAV_COURIER_ARRIVED_DWELL_S"] = "1"
     try:
         s.identity("robot", RID)
@@ -30,7 +32,8 @@ def courier_system(tmp_path, redis_url, datasets):
         s.start("navigator", "navigator", "--seed", "3")
         office = datasets / "maps" / "g4s_office" / "g4s_y2.yaml"
         s.start_robot(RID, f"--map={office}", "--map-id=g4s_office", "--people=none",
-                      f"--pose={DOCK[0]},{DOCK[1]},{DOCK[2]}", f"--dock={DOCK[0]},{DOCK[1]},{DOCK[2]}")
+                      f"--pose={DOCK[0]},{DOCK[1]},{DOCK[2]}", f"--dock={DOCK[0]},{DOCK[1]},{DOCK[2]}",
+                      through_emulator=through_emulator)
         s.wait_connected("robot", RID)
         yield s
     except BaseException:
@@ -39,6 +42,18 @@ def courier_system(tmp_path, redis_url, datasets):
         raise
     finally:
         s.shutdown()
+
+
+@pytest.fixture
+def courier_system(tmp_path, redis_url, datasets):
+    with _courier_system(tmp_path, redis_url, datasets) as s:
+        yield s
+
+
+@pytest.fixture
+def courier_system_behind_emulator(tmp_path, redis_url, datasets):
+    with _courier_system(tmp_path, redis_url, datasets, through_emulator=True) as s:
+        yield s
 
 
 def _robot(s: System) -> dict:
@@ -112,3 +127,31 @@ def test_register_accept_ready_start_escort_arrive_return_dock(courier_system):
     rob = _robot(s)
     assert rob["available"] and rob["visit_id"] is None
     print(f"courier story: {elapsed:.0f} s from accept to docked")
+
+
+def test_a_slow_link_stops_the_escort_and_it_resumes_when_the_link_recovers(courier_system_behind_emulator):
+    """§9.2.3 scenario 5: 500 ms of delay between the robot and the cloud; the service is unavailable and the
+    robot stops until the delay is gone, then the escort goes on to the office."""
+    s = courier_system_behind_emulator
+    em = s.emulators[RID]
+    wait_until(lambda: _robot(s).get("state") == "docked" and _robot(s)["available"], 30, 0.25,
+               "the robot docked and available")
+    r = s.http.post("/api/v1/courier/visits", json={"visitor_name": "Bo", "receiver_id": RECEIVER})
+    vid = r.json()["id"]
+    assert s.http.post(f"/api/v1/courier/visits/{vid}/accept").status_code == 200
+    wait_until(lambda: _robot(s).get("state") == "ready", 60, 0.25, "the robot at the ready pose")
+    assert s.http.post(f"/api/v1/courier/robots/{RID}/start").json()["state"] == "escorting"
+    time.sleep(3.0)  # on its way
+    em.set(delay_s=0.25)  # each way: a 500 ms round trip, above the 400 ms limit
+    try:
+        rob = wait_until(lambda: (r := _robot(s)).get("state") == "unavailable" and r, 10, 0.2,
+                         "the service unavailable")
+        assert rob["reason"] == "link" and rob["resume"] == "escorting"
+        assert rob["unavailable_reason"] == "link"
+        wait_until(lambda: (t := s.agent("robot", RID)["telemetry"])["cmd_v_mps"] == 0.0
+                   and t["cmd_w_radps"] == 0.0, 5, 0.1, "the robot commanded to stop")
+        assert _visit(s, vid)["state"] == "escorting"  # the visitor waits with the robot
+    finally:
+        em.set(delay_s=0.0)
+    wait_until(lambda: _robot(s).get("state") == "escorting", 15, 0.2, "the escort resumed")
+    wait_until(lambda: _visit(s, vid)["state"] == "arrived", 90, 0.25, "the visitor at the office")
