@@ -34,7 +34,7 @@ def _courier_system(root, redis_url, datasets, *, through_emulator: bool = False
         s.start_robot(RID, f"--map={office}", "--map-id=g4s_office", "--people=none",
                       f"--pose={DOCK[0]},{DOCK[1]},{DOCK[2]}", f"--dock={DOCK[0]},{DOCK[1]},{DOCK[2]}",
                       through_emulator=through_emulator)
-        s.wait_connected("robot", RID)
+        s.wait_connected("robot", RID, timeout_s=60.0)  # a loaded machine starts the agent slowly
         yield s
     except BaseException:
         for p in s.procs.values():

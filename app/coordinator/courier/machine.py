@@ -17,6 +17,7 @@ Robot service (Fig. 9.7)::
     recovery -nav_ok-> back; -no_path-> paused (+ alert receiver); -stuck / time-out-> blocked (+ alert)
     any -link bad-> unavailable (robot stops) -link ok-> back;  docked -battery low-> unavailable
     unavailable(battery) -battery >= threshold + hysteresis-> docked;  blocked -reset (operator)-> returning
+    unavailable(link) with a visit -time-out-> the visit fails, home once the link is back
 
 Visit::
 

@@ -170,6 +170,10 @@ class CourierManager:
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="courier-tick")
         self._running: set[str] = set()
         self._lock = threading.Lock()
+        # read-modify-write of a visit or robot service, one at a time in this process: SQLite (pysqlite)
+        # starts its transaction at the first write, so a tablet's Start and a tick could otherwise both
+        # read the same state and the later write win (PostgreSQL: the store's row lock does this)
+        self._writes = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._listeners: list[CourierListener] = []
@@ -365,7 +369,8 @@ class CourierManager:
             msg = f"visit {new.state.value}{why}" + (f" ({actor})" if actor else "")
             return _visit_rec(new, old), [self._visit_event(new, msg), *self._notify_events(acts, new)]
 
-        rec, written = self.store.update_visit(visit_id, change)
+        with self._writes:
+            rec, written = self.store.update_visit(visit_id, change)
         if refused:
             raise CourierActionRefused(str(refused[0]), field="visit_id", state=refused[0].state.value)
         self._announce(written)
@@ -395,7 +400,8 @@ class CourierManager:
             acts_out.extend(acts)
             return self._robot_change(old, s, new, acts, cause=f"{e.name} ({actor})" if actor else e.name)
 
-        rec, written = self.store.update_robot(robot_id, change)
+        with self._writes:
+            rec, written = self.store.update_robot(robot_id, change)
         if refused:
             exc = refused[0]
             raise CourierActionRefused(str(exc), field=None, state=exc.state.value, allowed=list(exc.allowed))
@@ -504,7 +510,8 @@ class CourierManager:
             acts_out.extend(acts)
             return record_of(s, old.dock_id), events
 
-        rec, written = self.store.update_robot(robot_id, change)
+        with self._writes:
+            rec, written = self.store.update_robot(robot_id, change)
         self._announce(written)
         if rec is not None and acts_out:
             self._execute(robot_id, acts_out, rec)
