@@ -320,8 +320,9 @@ function setObstacles(panel) {
   const front = panel.sectors.find((s) => s.sector === "front");
   const ahead = front && front.too_close;
   const b = $("blocked");
-  b.textContent = ahead ? `Blocked ahead: obstacle ${front.clearance_m.toFixed(2)} m in front`
+  const text = ahead ? "Blocked ahead: obstacle in front"
     : panel.too_close ? "Obstacle close by — drive with care" : "Clear around the robot";
+  if (b.textContent !== text) b.textContent = text;   // a status region: announced only when it changes
   b.className = "vg-blocked " + (ahead ? "bad" : panel.too_close ? "warn" : "ok");
   b.dataset.blocked = ahead ? "1" : "0";
   $("obstacles").replaceChildren(...panel.sectors.map((s) => el("li",
