@@ -32,9 +32,22 @@ CSP_PROBE = ("window.__csp = []; document.addEventListener('securitypolicyviolat
 
 
 @pytest.fixture(scope="module")
-def courier_system(tmp_path_factory, redis_url, datasets):
+def own_redis(tmp_path_factory):
+    """A Redis of this module's own: the Courier manager's leases (``cloudnav:courier:lease:dispatch``) are not
+    namespaced, so an API of another test session on a shared Redis would hold the dispatcher's lease and no
+    visit here would get a robot."""
+    from cloudnav.services import start_embedded_redis
+
+    proc, url = start_embedded_redis(tmp_path_factory.mktemp("courier-redis"))
+    yield url
+    proc.terminate()
+    proc.wait(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def courier_system(tmp_path_factory, own_redis, datasets):
     """The API (with the Courier manager), the navigator and one simulated robot at its dock on the office map."""
-    s = System(tmp_path_factory.mktemp("courier"), redis_url)
+    s = System(tmp_path_factory.mktemp("courier"), own_redis)
     try:
         s.identity("robot", RID)  # enrolled before the router opens
         s.start_api()
@@ -285,8 +298,18 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     k.screenshot(path=str(shots / "courier-kiosk-robot-coming-tablet.png"))
 
     # the tablet: coming to the reception, then ready with Start enabled
-    t.locator('[data-testid="state"]:is([data-state="going_to_ready"], [data-state="ready"])').wait_for(
-        timeout=15_000)
+    def coming():
+        shown = t.get_by_test_id("state").get_attribute("data-state")
+        assert shown in ("docked", "going_to_ready", "ready"), (shown, robot(s), t.evaluate("() => window.__states"))
+        return shown in ("going_to_ready", "ready")
+
+    try:
+        wait_until(coming, 30, 0.2, "the tablet showing the robot coming")
+    except AssertionError:
+        print("robot:", robot(s), "\nvisits:", s.http.get("/api/v1/courier/visits").json()[:2],
+              "\nevents:", [e["name"] + " " + e["message"] for e in s.http.get("/api/v1/courier/events").json()][-15:],
+              "\ntablet states:", t.evaluate("() => window.__states"))
+        raise
     assert "going_to_ready" in t.evaluate("() => window.__states"), "the tablet never showed the robot coming"
     t.locator('[data-testid="state"][data-state="ready"]').wait_for(timeout=90_000)
     assert t.get_by_test_id("cmd-start").is_enabled()
@@ -345,6 +368,7 @@ def test_pages_say_connection_lost_and_reconnect_by_themselves(courier_system, t
     s.procs["api"].stop()
     for p in (t, k):
         p.get_by_test_id("conn").filter(has_text="Connection lost").wait_for(timeout=15_000)
+    assert "not connected" in k.get_by_test_id("service").inner_text()  # not "available" from before
     t.screenshot(path=str(shots / "courier-tablet-connection-lost-tablet.png"))
     k.screenshot(path=str(shots / "courier-kiosk-connection-lost-phone.png"))
     s.start_api()

@@ -62,8 +62,12 @@ function escort() {
 }
 
 function showService() {
-  const e = escort();
   const s = $("service");
+  if (document.body.dataset.live !== "1") {   // what the robots do is not known while the channel is down
+    s.className = "service service-unknown"; s.dataset.available = ""; s.textContent = "Escort robot: not connected";
+    return;
+  }
+  const e = escort();
   s.className = "service " + (e.ok ? "service-on" : "service-off");
   s.dataset.available = e.ok ? "1" : "0";
   s.textContent = e.ok ? "Escort robot available" : `Escort robot unavailable: ${e.why}`;
@@ -215,7 +219,7 @@ function setPeople(people) {
 // ----------------------------------------------------------------------------------------------- start
 function start() {
   if (st.stream) st.stream.close();
-  st.stream = channel("kiosk", {}, { onSnapshot, onEvent });
+  st.stream = channel("kiosk", {}, { onSnapshot, onEvent, onState: showService });
 }
 
 $("name-form").addEventListener("submit", (e) => {

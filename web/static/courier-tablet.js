@@ -53,7 +53,9 @@ function render() {
     $("dest").textContent = ""; $("dest-sub").textContent = "";
   }
   $("dest-box").hidden = !$("dest").textContent;
-  for (const b of document.querySelectorAll("button.cmd")) b.disabled = !(r.commands || []).includes(b.dataset.cmd);
+  // a button only where the state takes it, and only while the state shown is live
+  const live = document.body.dataset.live === "1";
+  for (const b of document.querySelectorAll("button.cmd")) b.disabled = !live || !(r.commands || []).includes(b.dataset.cmd);
   $("battery").textContent = r.battery_pct == null ? "battery –" : `battery ${Math.round(r.battery_pct)} %`;
   $("link").textContent = r.link_ok ? "connected" : "connection problem";
   $("link").dataset.ok = r.link_ok ? "1" : "0";
@@ -149,7 +151,7 @@ function start() {
   st.robot = null; st.visit = null; st.msg = "";
   render();
   st.courier = channel("tablet", { robot_id: st.id }, {
-    onSnapshot, onEvent,
+    onSnapshot, onEvent, onState: render,
     onEnd: (ev) => { if (ev.code === 4404) showPicker(`'${st.id}' is not a Courier robot: pick this tablet's robot.`); },
   });
   st.nav = stream(`/api/v1/robots/${encodeURIComponent(st.id)}/nav`, { onMessage: onNav, onEnd: () => { st.nav = null; } });

@@ -33,9 +33,10 @@ export function serverNow() { return Date.now() / 1000 + clockOffsetS; }
 
 /**
  * Follow the Courier channel of `app` (with `params`, e.g. {receiver_id}): `onSnapshot(msg)` then
- * `onEvent(msg)` for every event; the connection banner `#conn` says plainly when it is lost.
+ * `onEvent(msg)` for every event, `onState(live)` when it connects or drops; the connection banner `#conn`
+ * says plainly when it is lost (and `body[data-live]` is "1" only while connected).
  */
-export function channel(app, params, { onSnapshot, onEvent, onEnd }) {
+export function channel(app, params, { onSnapshot, onEvent, onEnd, onState }) {
   const q = new URLSearchParams({ app, ...params });
   let everLive = false;
   const s = stream(`/api/v1/courier/channel?${q}`, {
@@ -50,6 +51,7 @@ export function channel(app, params, { onSnapshot, onEvent, onEnd }) {
     onState(live) {
       if (live) everLive = true;
       showConnection(live, everLive);
+      if (onState) onState(live);
     },
     onEnd(ev) {
       showConnection(false, everLive, ev.reason || `closed (${ev.code})`);
