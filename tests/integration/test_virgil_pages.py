@@ -458,3 +458,22 @@ def test_initial_pose_by_press_and_drag_and_the_camera_pan(museum, browser):
     finally:
         watched.close()
         back_to_start(museum)
+
+
+@pytest.mark.parametrize("app", ["guide", "screen"])
+def test_without_a_robot_in_the_address_the_page_offers_the_robots(museum, browser, service_token, app):
+    watched = Watched(browser, 390, 844)
+    try:
+        page = watched.page
+        token = TOKEN if app == "guide" else service_token
+        page.goto(f"{museum.base_url}/virgil/{app}/#token={token}")
+        link = page.locator(f'[data-testid="pick"] a[data-robot="{ROBOT}"]')
+        link.wait_for(timeout=10_000)
+        assert link.bounding_box()["height"] >= 44
+        link.click()
+        page.wait_for_function("() => document.getElementById('camera').dataset.seq !== undefined",
+                               timeout=20_000)
+        assert page.locator('[data-testid="pick"]').is_hidden()
+        watched.check(museum)
+    finally:
+        watched.close()

@@ -8,6 +8,22 @@ export function robotId() {
   return hashParams().get("robot") || new URLSearchParams(location.search).get("robot") || null;
 }
 
+/** No `#robot=` in the address: list the registered robots in `box` as links that open the page on one. */
+export async function pickRobot(box) {
+  let robots = [];
+  try {
+    const r = await api("/api/v1/robots");
+    if (r.ok) robots = (await r.json()).map((v) => v.id);
+  } catch (e) { if (e.name === "AuthError") return; }
+  box.replaceChildren(el("h2", robots.length ? "Which robot?" : "No robot is registered yet."));
+  for (const id of robots) {
+    const a = el("a", id, { href: `#robot=${encodeURIComponent(id)}`, className: "vg-pick-robot", dataset: { robot: id } });
+    a.addEventListener("click", () => setTimeout(() => location.reload(), 0));
+    box.append(a);
+  }
+  box.hidden = false;
+}
+
 export const V = "/api/v1/virgil";
 export const enc = encodeURIComponent;
 

@@ -5,7 +5,7 @@
 // Streams: the Virgil channel (session, obstacles), the robot's nav stream (scan, pose, path) and its camera;
 // each reconnects by itself, and "connection lost" is shown while one is down.
 import { $, api, boot, el, fitCanvas, stream } from "/static/common.js";
-import { Links, V, enc, followCamera, refusal, robotId } from "/static/virgil-common.js";
+import { Links, V, enc, followCamera, pickRobot, refusal, robotId } from "/static/virgil-common.js";
 
 const rid = robotId();
 const st = {
@@ -448,7 +448,7 @@ async function start() {
   clearTimeout(startTimer);
   for (const s of st.streams) s.close();
   st.streams = [];
-  if (!rid) { showError("No robot chosen: open this page as /virgil/guide/#robot=<robot id>."); return; }
+  if (!rid) { pickRobot($("pick")); return; }
   $("robot-name").textContent = rid;
   document.title = `Virgil guide — ${rid}`;
   try { await loadCatalogue(); } catch (e) {

@@ -3,7 +3,7 @@
 // another; cleared, the video alone). `#robot=<id>&token=<service token>`: it only listens (the Virgil
 // channel with app=screen, the camera stream, the media files). Reconnects by itself; "connection lost" shown.
 import { $, boot, stream } from "/static/common.js";
-import { Links, V, enc, followCamera, renderMedia, robotId } from "/static/virgil-common.js";
+import { Links, V, enc, followCamera, pickRobot, renderMedia, robotId } from "/static/virgil-common.js";
 
 const rid = robotId();
 const links = new Links($("lost"), null, ["screen channel", "camera"]);
@@ -38,7 +38,7 @@ function onChannel(m) {
 function start() {
   for (const s of streams) s.close();
   streams = [];
-  if (!rid) { error("No robot chosen: open this page as /virgil/screen/#robot=<robot id>."); return; }
+  if (!rid) { pickRobot($("pick")); return; }
   document.title = `Virgil — ${rid}`;
   streams.push(stream(`${V}/channel?app=screen&robot_id=${enc(rid)}`, {
     onMessage: onChannel, onState: (live) => links.set("screen channel", live),
