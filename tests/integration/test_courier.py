@@ -56,6 +56,18 @@ def courier_system_behind_emulator(tmp_path, redis_url, datasets):
         yield s
 
 
+def _explain(s: System) -> None:
+    """Print the service's events, the robot and the processes' last lines (a failure's context)."""
+    try:
+        for e in s.http.get("/api/v1/courier/events").json():
+            print(f"{e['seq']:4d} {e['name']:28s} {e['message']}")
+        print(json.dumps(_robot(s), indent=1))
+    except Exception as exc:
+        print(f"(no events: {exc})")
+    for p in s.procs.values():
+        print(f"----- {p.name} -----\n{p.tail(40)}")
+
+
 def _robot(s: System) -> dict:
     r = s.http.get(f"/api/v1/courier/robots/{RID}")
     return r.json() if r.status_code == 200 else {}
@@ -66,7 +78,14 @@ def _visit(s: System, vid: str) -> dict:
 
 
 def test_register_accept_ready_start_escort_arrive_return_dock(courier_system):
-    s = courier_system
+    try:
+        _story(courier_system)
+    except BaseException:
+        _explain(courier_system)
+        raise
+
+
+def _story(s: System) -> None:
     kiosk = {"Authorization": "Bearer " + s.http.post("/api/v1/tokens", json={
         "name": "reception kiosk", "role": "service"}).json()["token"]}
     phone_token = s.http.post("/api/v1/tokens", json={"name": f"courier-receiver:{RECEIVER}",
@@ -132,7 +151,14 @@ def test_register_accept_ready_start_escort_arrive_return_dock(courier_system):
 def test_a_slow_link_stops_the_escort_and_it_resumes_when_the_link_recovers(courier_system_behind_emulator):
     """§9.2.3 scenario 5: 500 ms of delay between the robot and the cloud; the service is unavailable and the
     robot stops until the delay is gone, then the escort goes on to the office."""
-    s = courier_system_behind_emulator
+    try:
+        _slow_link(courier_system_behind_emulator)
+    except BaseException:
+        _explain(courier_system_behind_emulator)
+        raise
+
+
+def _slow_link(s: System) -> None:
     em = s.emulators[RID]
     wait_until(lambda: _robot(s).get("state") == "docked" and _robot(s)["available"], 30, 0.25,
                "the robot docked and available")

@@ -21,6 +21,7 @@ no goal and no visit.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import threading
@@ -97,9 +98,16 @@ class FleetPort(Protocol):
 
 
 class CourierLeases(Leases):
-    """The Coordination Manager's leases under the Courier's own key prefix."""
+    """The Coordination Manager's leases under the Courier's own key prefix, with the deployment in it: the
+    keys name robots and the dispatcher, not unique ids, and deployments (the test systems) may share a
+    Redis. A deployment is its store: every replica of one uses the same database."""
 
     PREFIX = "cloudnav:courier:lease:"
+
+    def __init__(self, redis: Any, owner: str, ttl_s: float, deployment: str = "") -> None:
+        super().__init__(redis, owner, ttl_s)
+        if deployment:
+            self.PREFIX = f"cloudnav:courier:{deployment}:lease:"
 
 
 def config_of(settings: Settings) -> CourierConfig:
@@ -166,7 +174,9 @@ class CourierManager:
         self.store = CourierStore(store)
         self.fleet = fleet
         self.nav = nav
-        self.leases = CourierLeases(redis, owner or f"courier-{uuid.uuid4().hex[:12]}", self.cfg.lease_s)
+        deployment = hashlib.sha256(settings.resolved_database_url().encode()).hexdigest()[:12]
+        self.leases = CourierLeases(redis, owner or f"courier-{uuid.uuid4().hex[:12]}", self.cfg.lease_s,
+                                    deployment)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="courier-tick")
         self._running: set[str] = set()
         self._lock = threading.Lock()

@@ -115,11 +115,15 @@ def test_exactly_one_replica_ticks_each_robot_service_and_the_dispatcher(parts):
         assert b.tick_all() == 0
         _wait_idle(a)
         assert {r.robot_id: r.state for r in a.store.list_robots()} == {"r1": "docked", "r2": "docked"}
-        del parts.redis.keys["cloudnav:courier:lease:robot:r2"]  # replica a stopped renewing r2
+        del parts.redis.keys[a.leases.PREFIX + "robot:r2"]  # replica a stopped renewing r2
         assert b.tick_all() == 1
     finally:
         a.stop()
         b.stop()
+    other = Settings(data_dir=parts.settings.data_dir / "elsewhere")  # another deployment on the same Redis
+    c = CourierManager(other, parts.store, parts.fleet, parts.nav, parts.redis, owner="replica-c")
+    assert c.leases.PREFIX != a.leases.PREFIX and c.leases.hold("robot:r1")
+    c.stop()
 
 
 def test_a_restarted_manager_resumes_and_counts_timeouts_from_the_stored_state_time(parts):
