@@ -265,11 +265,16 @@ def test_hold_left_turns_the_robot_and_release_stops_it(museum, browser):
         btn.scroll_into_view_if_needed()
         box = btn.bounding_box()
         page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        n0 = len(watched.requests)
         page.mouse.down()
-        time.sleep(2.0)
+        time.sleep(3.0)
         assert page.evaluate("() => document.body.dataset.teleop") == "held"
         assert session(museum)["mode"] == "teleop"
         page.mouse.up()
+        steps = [u for u in watched.requests[n0:] if u.endswith(f"/virgil/sessions/{ROBOT}/teleop")]
+        # repeated while held, but slower than the API's rate limit refills (120/min): a long hold must not
+        # leave STOP refused with 429
+        assert 3 <= len(steps) <= 6, f"{len(steps)} teleop steps in 3 s"
         page.wait_for_function("() => document.body.dataset.lastStopStatus === '200'", timeout=10_000)
         _, _, th1 = pose(museum)
         turned = abs(math.remainder(th1 - th0, 2 * math.pi))

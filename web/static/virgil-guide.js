@@ -26,6 +26,8 @@ function showError(text) {
 }
 $("error-close").addEventListener("click", () => showError(""));
 
+const RATE_LIMITED = { rateLimited: true };   // command()'s answer to a 429 (the token's bucket is empty)
+
 /** POST a guide command; the new session on success, the API's error shown on refusal. */
 async function command(what, path, body) {
   let r;
@@ -39,7 +41,10 @@ async function command(what, path, body) {
     return null;
   }
   document.body.dataset[`last${path.replace(/(^|-)(\w)/g, (_, __, c) => c.toUpperCase())}Status`] = String(r.status);
-  if (!r.ok) { showError(`${what} refused — ${await refusal(r)}`); return null; }
+  if (!r.ok) {
+    showError(`${what} refused — ${await refusal(r)}`);
+    return r.status === 429 ? RATE_LIMITED : null;
+  }
   const s = await r.json();
   setSession(s);
   return s;
@@ -371,7 +376,10 @@ window.addEventListener("resize", scheduleDraw);
 
 // ------------------------------------------------------------------------------------------ teleoperation
 const SPEED = { v: 0.3, w: 0.5 };   // m/s, rad/s: within the API's limits (0.4, 0.5)
-const STEP_S = 0.6, REPEAT_MS = 300;   // each command lasts STEP_S; repeated while held (the dead-man time)
+// each step lasts STEP_S (the dead-man time if the page dies) and is repeated every REPEAT_MS while held: 1.7
+// requests/s, under the API's rate limit per token (CLOUDNAV_API_RATE_PER_MIN, 120 by default), so holding a
+// button does not empty the token's bucket and leave STOP refused with 429
+const STEP_S = 1.0, REPEAT_MS = 600;
 let held = null;
 let inflight = null;   // the teleop step on its way: no second one is sent meanwhile (a slow link does not queue them)
 function teleopStep(b) {
@@ -383,8 +391,13 @@ function teleopStep(b) {
 /** Stop at once, and once more after a teleop step that was still on its way (it may reach the robot later). */
 async function stopNow(what) {
   const pending = inflight;
-  const done = command(what, "stop");
-  if (pending) { await pending; await done; await command(what, "stop"); }
+  let answer = await command(what, "stop");
+  if (pending) { await pending; answer = await command(what, "stop"); }
+  // refused for the rate limit: try again (the bucket refills within a second) for up to 10 s
+  for (let i = 0; answer === RATE_LIMITED && i < 20; i++) {
+    await new Promise((ok) => setTimeout(ok, 500));
+    answer = await command(`${what} (again)`, "stop");
+  }
 }
 function press(b, e) {
   if (held) release(false);
