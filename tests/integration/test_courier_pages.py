@@ -219,7 +219,7 @@ def test_kiosk_errors_are_the_apis_next_to_their_field(courier_system, tokens, b
     p.get_by_test_id("alone-yes").click()
     err = p.get_by_test_id("err-visitor-name")
     err.wait_for(state="visible", timeout=10_000)
-    assert "name is empty" in err.inner_text(), err.inner_text()
+    assert "type your name" in err.inner_text(), err.inner_text()  # the API's code in the visitor's words
     assert err.get_attribute("data-code") == "empty_name"
     assert p.get_by_test_id("step-name").is_visible()
     assert p.locator("#visitor-name").get_attribute("aria-describedby") == "err-visitor-name"
@@ -238,7 +238,7 @@ def test_kiosk_errors_are_the_apis_next_to_their_field(courier_system, tokens, b
     p.get_by_test_id("alone-yes").click()
     err = p.get_by_test_id("err-receiver-id")
     err.wait_for(state="visible", timeout=10_000)
-    assert "someone-who-left" in err.inner_text() and "directory" in err.inner_text(), err.inner_text()
+    assert "no longer in the directory" in err.inner_text(), err.inner_text()
     assert err.get_attribute("data-code") == "unknown_receiver"
     assert p.get_by_test_id("step-receiver").is_visible()
     p.screenshot(path=str(shots / "courier-kiosk-error-receiver-tablet.png"))
@@ -354,6 +354,71 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
         w.clean()
         w.close()
     back_home(s)
+
+
+def test_declined_no_robot_and_an_alert(courier_system, tokens, browser, shots):
+    """Declined -> the kiosk says so and starts again; a robot held by an operator -> the escort shown
+    unavailable with the reason; an alert for the receiver (as the manager writes one for a blocked robot)."""
+    from app.store import Store
+    from app.store.courier import CourierEvent, CourierStore
+
+    s = courier_system
+    kiosk, receiver = Watched(browser, s, "tablet"), Watched(browser, s, "phone")
+    kiosk.open("/courier/kiosk/", tokens["kiosk"])
+    receiver.open("/courier/receiver/", tokens["receiver"], f"&receiver={RECEIVER}")
+    k, r = kiosk.page, receiver.page
+    k.fill("#visitor-name", "Ada Lovelace")
+    k.get_by_test_id("name-next").click()
+    k.locator(f'button[data-person="{RECEIVER}"]').click()
+    k.get_by_test_id("alone-yes").click()
+    k.locator('[data-testid="step-wait"][data-state="awaiting_receiver"]').wait_for(timeout=10_000)
+    visit_id = k.get_by_test_id("step-wait").get_attribute("data-visit")
+    card = r.locator(f'li.card[data-visit="{visit_id}"][data-state="awaiting_receiver"]')
+    card.wait_for(timeout=10_000)
+    assert "can walk to your office alone" in card.inner_text()
+    card.get_by_test_id("decline").click()
+    k.locator('[data-testid="step-wait"][data-state="declined"]').wait_for(timeout=10_000)
+    assert "not available" in k.get_by_test_id("wait-title").inner_text()
+    k.screenshot(path=str(shots / "courier-kiosk-declined-tablet.png"))
+    k.get_by_test_id("wait-done").click()
+    k.get_by_test_id("step-name").wait_for(timeout=5_000)
+    assert k.locator("#visitor-name").input_value() == ""
+
+    # the receiver is alerted (the manager writes this alert when the robot escorting their visitor is blocked;
+    # here it is written to the store as another API replica would: the channel polls the store every 1 s)
+    store = CourierStore(Store(f"sqlite:///{s.root / 'data' / 'cloudnav.sqlite3'}"))
+    store.add_events([CourierEvent("courier.alert", "the robot is blocked: please come to meet your visitor",
+                                   "warning", robot_id=RID, visit_id=visit_id, receiver_id=RECEIVER,
+                                   audience="receiver")])
+    alert = r.get_by_test_id("alert")
+    alert.wait_for(timeout=10_000)
+    assert "please come to meet your visitor" in alert.inner_text()
+    r.screenshot(path=str(shots / "courier-receiver-alert-phone.png"), full_page=True)
+    receiver.fits()
+    alert.get_by_role("button", name="dismiss this alert").click()
+    assert r.get_by_test_id("alert").count() == 0
+
+    # an operator holds the robot: no escort, with the reason, before the visitor asks and if they ask
+    assert s.http.post(f"/api/v1/robots/{RID}/stop").status_code == 202
+    try:
+        wait_until(lambda: robot(s)["unavailable_reason"] == "operator_hold", 10, 0.2, "the hold seen")
+        k.reload()
+        k.wait_for_selector('body[data-live="1"]', timeout=15_000)
+        k.get_by_test_id("service").filter(has_text="unavailable").wait_for(timeout=10_000)
+        assert "operator is holding it" in k.get_by_test_id("service").inner_text()
+        k.fill("#visitor-name", "Ada Lovelace")
+        k.get_by_test_id("name-next").click()
+        k.locator(f'button[data-person="{RECEIVER}"]').click()
+        assert k.get_by_test_id("alone-no").is_disabled()
+        assert "go on your own" in k.get_by_test_id("escort-why").inner_text()
+        assert k.get_by_test_id("alone-yes").is_enabled()
+        k.screenshot(path=str(shots / "courier-kiosk-no-robot-tablet.png"))
+    finally:
+        assert s.http.post(f"/api/v1/robots/{RID}/release").status_code == 200
+    kiosk.clean()
+    receiver.clean()
+    kiosk.close()
+    receiver.close()
 
 
 def test_pages_say_connection_lost_and_reconnect_by_themselves(courier_system, tokens, browser, shots):

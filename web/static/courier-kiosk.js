@@ -17,6 +17,11 @@ const st = {
   step: "name", people: [], receiver: null, robots: new Map(), visit: null,
   stopCountdown: null, resetTimer: null, stream: null, list: null, sending: false,
 };
+//: the API's error codes in a visitor's words (the code stays on the element as data-code)
+const KIOSK_WORDS = {
+  empty_name: "Please type your name.",
+  unknown_receiver: "This person is no longer in the directory: please choose again, or ask at the reception desk.",
+};
 const fields = () => ({ visitor_name: $("err-visitor-name"), receiver_id: $("err-receiver-id") });
 
 // ------------------------------------------------------------------------------------------ the steps
@@ -86,7 +91,7 @@ async function register(alone) {
     const body = { visitor_name: $("visitor-name").value, receiver_id: st.receiver ? st.receiver.id : "", alone };
     const r = await post("/api/v1/courier/visits", body);
     if (r.status === 202) { follow(r.body); return; }
-    const at = showError(r.body, fields(), $("err-form"));
+    const at = showError(r.body, fields(), $("err-form"), KIOSK_WORDS);
     if (at === "visitor_name") show("name");
     else if (at === "receiver_id") show("receiver");
     else if (r.status === 503 && r.body && r.body.error) {

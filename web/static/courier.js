@@ -74,17 +74,18 @@ export function showConnection(live, everLive, ended = "") {
 
 /**
  * Put the API's error body next to the field it names: `fields` maps an error `field` to the element that
- * shows it (`aria-describedby` of its input points there); anything else goes to `fallback`. Returns the
- * field it was shown at (or null).
+ * shows it (`aria-describedby` of its input points there); anything else goes to `fallback`. `words` may put
+ * an error `code` in people's words (a kiosk visitor needs no API path); else the API's reason is shown.
+ * Returns the field it was shown at (or null).
  */
-export function showError(body, fields, fallback) {
+export function showError(body, fields, fallback, words = {}) {
   for (const box of Object.values(fields)) { box.textContent = ""; box.hidden = true; }
   if (fallback) { fallback.textContent = ""; fallback.hidden = true; }
   if (!body) return null;
   const e = body.error || {};
   const box = (e.field && fields[e.field]) || fallback;
   if (!box) return null;
-  box.textContent = (box === fallback ? detail(body) : (e.reason || e.message || e.code || detail(body)));
+  box.textContent = words[e.code] || (box === fallback ? detail(body) : (e.reason || e.message || e.code || detail(body)));
   box.hidden = false;
   box.dataset.code = e.code || "";
   return box === fallback ? null : e.field;
