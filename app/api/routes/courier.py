@@ -267,7 +267,7 @@ for _name, _summary in (
 
 @router.get("/events", response_model=list[CourierEventPublic], responses=error_responses(401, 422, 503),
             summary="The service's events in order (one sequence for the whole service)")
-def list_events(manager: Manager, _: Reader, after: int = Query(default=0, ge=0),
+def list_events(manager: Manager, _: Reader, after: int = Query(default=0, ge=0, le=2**63 - 1),
                 limit: int = Query(default=200, ge=1, le=1000)) -> list[dict[str, Any]]:
     return [e.public() for e in manager.store.events(after, limit)]
 

@@ -181,7 +181,8 @@ def get_mission(mission_id: str, manager: Manager, _: Reader) -> dict[str, Any]:
 @router.get("/missions/{mission_id}/events", response_model=list[MissionEventPublic],
             responses=error_responses(401, 404, 422), summary="The mission's events in order")
 def mission_events(mission_id: str, manager: Manager, _: Reader,
-                   after: int = Query(default=0, ge=0, description="only events with seq > after")
+                   after: int = Query(default=0, ge=0, le=2**63 - 1,  # the store's integers
+                                     description="only events with seq > after")
                    ) -> list[dict[str, Any]]:
     m = manager.get(mission_id)
     return [e.public(m.mission_id) for e in manager.missions.events(m.mission_id, after)]

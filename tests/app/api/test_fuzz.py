@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import collections
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,7 @@ from tests.app.api.conftest import OPERATOR, offline_settings
 from tests.app.fleet.conftest import uav_telemetry
 
 #: generated cases per operation (schemathesis adds its coverage cases); each sent with three tokens
-MAX_EXAMPLES = 20
+MAX_EXAMPLES = int(os.environ.get("CLOUDNAV_TEST_FUZZ_EXAMPLES", "20"))  # more for a deeper run by hand
 
 #: schemathesis' own ``not_a_server_error`` is left out: it refuses every 5xx, and a 503 (no bus, no broker)
 #: or 504 (no ack) is the declared answer here; a 500 is refused by :func:`_checked`, and an undeclared 5xx
@@ -225,3 +226,15 @@ def test_a_body_that_is_not_utf8_is_a_422_invalid_json_not_an_undeclared_400(cli
                                                                    "Authorization": f"Bearer {OPERATOR}"})
         assert r.status_code == 422, (path, r.text)
         assert r.json()["error"]["code"] == "invalid_json" and r.json()["error"]["field"] is None
+
+
+@pytest.mark.parametrize("path", ["/api/v1/courier/events", "/api/v1/missions/m-1/events"])
+def test_an_after_beyond_the_store_s_integers_is_a_422_not_a_500(client, path):
+    """Found by the fuzzer (GET, 100 examples): ``?after=`` had no upper bound, and SQLite cannot bind an
+    integer of 2**63 or more (``OverflowError``: 500 internal_error)."""
+    auth = {"Authorization": f"Bearer {OPERATOR}"}
+    r = client.get(path, params={"after": 2**63}, headers=auth)
+    assert r.status_code == 422, r.text
+    assert r.json()["error"]["field"] == "query.after" and r.json()["error"]["code"] == "less_than_equal"
+    if path.startswith("/api/v1/courier"):
+        assert client.get(path, params={"after": 2**63 - 1}, headers=auth).json() == []
