@@ -178,6 +178,13 @@ def test_guide_page_loads_under_the_csp_fits_and_shows_changing_camera_frames(mu
         page.wait_for_function("() => +document.getElementById('laser').dataset.scanPoints > 10",
                                timeout=10_000)
         assert page.locator("#obstacles li").count() == 4
+        # the panel is the Virgil channel's (the service's sectors), as the API has it
+        page.wait_for_function("() => document.getElementById('obstacles').dataset.source === 'channel'",
+                               timeout=10_000)
+        api_front = next(s for s in session(museum)["obstacles"]["sectors"] if s["sector"] == "front")
+        shown = page.locator('#obstacles li[data-sector="front"]').inner_text()
+        if api_front["clearance_m"] is not None:
+            assert abs(float(shown.split(":")[1].split("m")[0]) - api_front["clearance_m"]) < 0.3, shown
         assert page.locator('[data-testid="blocked"]').inner_text() != "–"
         assert page.locator("#stops button[data-stop]").count() == 5
         assert page.locator("#media button[data-media]").count() >= 2

@@ -330,6 +330,7 @@ function setObstacles(panel) {
   if (b.textContent !== text) b.textContent = text;   // a status region: announced only when it changes
   b.className = "vg-blocked " + (ahead ? "bad" : panel.too_close ? "warn" : "ok");
   b.dataset.blocked = ahead ? "1" : "0";
+  $("obstacles").dataset.source = panel.local ? "scan" : "channel";
   $("obstacles").replaceChildren(...panel.sectors.map((s) => el("li",
     `${SECTOR[s.sector] || s.sector}: ${s.clearance_m === null ? "nothing seen" : `${s.clearance_m.toFixed(2)} m`}`,
     { className: s.too_close ? "bad" : "", dataset: { sector: s.sector } })));
