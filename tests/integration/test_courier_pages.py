@@ -393,6 +393,8 @@ def test_declined_no_robot_and_an_alert(courier_system, tokens, browser, shots):
     alert = r.get_by_test_id("alert")
     alert.wait_for(timeout=10_000)
     assert "please come to meet your visitor" in alert.inner_text()
+    assert "Help needed — Ada Lovelace" in alert.inner_text()  # whose visitor it is about
+    assert "declined" in r.locator(f'li.card[data-visit="{visit_id}"]').inner_text()
     r.screenshot(path=str(shots / "courier-receiver-alert-phone.png"), full_page=True)
     receiver.fits()
     alert.get_by_role("button", name="dismiss this alert").click()

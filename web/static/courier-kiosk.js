@@ -239,5 +239,13 @@ $("alone-yes").addEventListener("click", () => register(true));
 $("alone-no").addEventListener("click", () => register(false));
 $("wait-cancel").addEventListener("click", cancelVisit);
 $("wait-done").addEventListener("click", restart);
+// a visitor who walks away mid-wizard: after IDLE_S without a touch or a key the kiosk starts again
+const IDLE_S = 90;
+let idleTimer = null;
+function touched() {
+  clearTimeout(idleTimer);
+  idleTimer = setTimeout(() => { if (st.step !== "wait" && (st.step !== "name" || $("visitor-name").value)) restart(); }, IDLE_S * 1000);
+}
+for (const ev of ["pointerdown", "keydown", "input"]) document.addEventListener(ev, touched, { passive: true });
 show("name");
 boot(start);

@@ -42,7 +42,14 @@ function setMe(id) {
 }
 
 // -------------------------------------------------------------------------------------------- render
+const ENDED = { declined: "declined", no_answer: "no answer", cancelled: "cancelled", failed: "failed" };
+
 function progress(v) {
+  if (ENDED[v.state]) {   // it ended before the office: asked, then how it ended
+    const ol = el("ol", "", { className: "progress", "aria-label": "progress of the visit" });
+    ol.append(el("li", "asked", { className: "done" }), el("li", ENDED[v.state], { className: "bad" }));
+    return ol;
+  }
   const steps = v.alone
     ? [["asked", "asked"], ["accepted", "accepted"]]
     : [["asked", "asked"], ["waiting_for_robot", v.robot_id ? "robot on its way" : "waiting for a robot"],
@@ -103,7 +110,12 @@ function render() {
   $("no-visits").hidden = vs.length > 0;
   $("alerts").replaceChildren(...st.alerts.map((a, i) => {
     const li = el("li", "", { className: "alert", dataset: { seq: String(a.seq) }, "data-testid": "alert" });
-    li.append(el("span", `${new Date(a.t_unix_s * 1000).toLocaleTimeString([], { hour: "2-digit", minute: "2-digit" })} — ${a.message}`));
+    const v = a.visit_id ? st.visits.get(a.visit_id) : null;
+    const text = el("span", "");
+    text.append(el("strong", `Help needed${v ? ` — ${v.visitor_name}` : ""}`), el("br"),
+                `${a.message.charAt(0).toUpperCase()}${a.message.slice(1)} `,
+                el("small", `(${new Date(a.t_unix_s * 1000).toLocaleTimeString([], { hour: "2-digit", minute: "2-digit" })})`));
+    li.append(text);
     const x = el("button", "OK", { type: "button", "aria-label": "dismiss this alert" });
     x.addEventListener("click", () => { st.alerts.splice(i, 1); render(); });
     li.append(x);
