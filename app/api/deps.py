@@ -27,7 +27,7 @@ from starlette.requests import HTTPConnection, Request
 
 from app.api.auth import ADMIN_ROLES, COMMAND_ROLES, READ_ROLES, Principal, Role, authenticate, hash_token
 from app.api.errors import ApiError
-from app.api.ratelimit import MUTATING, RateLimiter, quick_redis
+from app.api.ratelimit import RateLimiter, counts, quick_redis
 from app.fleet.service import FleetService
 from app.settings import Settings
 from app.store import Store
@@ -163,7 +163,7 @@ def current_principal(
             detail="invalid or revoked token",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    if request.method in MUTATING and request.url.path.startswith("/api/v1/"):
+    if counts(request.method, request.url.path):
         get_ratelimiter(request).check(hash_token(credentials.credentials))
     return principal
 

@@ -34,7 +34,7 @@ from app.api.deps import current_principal
 from app.api.errors import EXCEPTION_HANDLERS, openapi_error_responses
 from app.api.metrics import Metrics
 from app.api.middleware import BodyLimit, SecurityHeaders
-from app.api.ratelimit import MUTATING
+from app.api.ratelimit import counts
 from app.api.routes import (
     agents,
     camera,
@@ -110,8 +110,9 @@ def _authenticated(route: APIRoute) -> bool:
 
 def declare_app_errors(doc: dict[str, Any], routes: Sequence[BaseRoute]) -> dict[str, Any]:
     """Add to ``doc`` (in place) the statuses the app answers on routes that do not raise them themselves:
-    429 (``Retry-After``) on every authenticated POST/PUT/PATCH/DELETE under ``/api/v1`` (counted by the
-    rate limit in :func:`app.api.deps.current_principal`), 413 on every route that takes a body."""
+    429 (``Retry-After``) on every authenticated POST/PUT/PATCH/DELETE under ``/api/v1`` but the stops
+    (counted by the rate limit in :func:`app.api.deps.current_principal`, see
+    :func:`app.api.ratelimit.counts`), 413 on every route that takes a body."""
     too_many, too_large = openapi_error_responses(429), openapi_error_responses(413)
     for route in api_routes(routes):
         if not route.include_in_schema:
@@ -121,7 +122,7 @@ def declare_app_errors(doc: dict[str, Any], routes: Sequence[BaseRoute]) -> dict
             if op is None:
                 continue
             responses = op.setdefault("responses", {})
-            if method in MUTATING and route.path_format.startswith("/api/v1/") and _authenticated(route):
+            if counts(method, route.path_format) and _authenticated(route):
                 for status, entry in too_many.items():
                     responses.setdefault(status, entry)
             if route.body_field is not None:

@@ -1,11 +1,12 @@
 """Per-token rate limit of the mutating routes: a token bucket per bearer token, kept in Redis.
 
-Every POST/PUT/PATCH/DELETE under ``/api/v1`` takes one token from the bucket of its bearer token (keyed by
-the token's SHA-256, :func:`app.api.auth.hash_token`; the token itself is never sent to Redis): the bucket
-holds at most ``settings.api.rate_burst`` and refills at ``settings.api.rate_per_min``. An empty bucket is a
-429 ``rate_limited`` with ``Retry-After``: the whole seconds (at least 1) until one token is back. Reads and
-WebSockets are not limited. The check runs after authentication (:func:`app.api.deps.current_principal`), so
-a missing or bad token is still a 401 and never fills a bucket.
+Every POST/PUT/PATCH/DELETE under ``/api/v1`` but the stops (:data:`NEVER_LIMITED`) takes one token from the
+bucket of its bearer token (keyed by the token's SHA-256, :func:`app.api.auth.hash_token`; the token itself is
+never sent to Redis): the bucket holds at most ``settings.api.rate_burst`` and refills at
+``settings.api.rate_per_min``. An empty bucket is a 429 ``rate_limited`` with ``Retry-After``: the whole
+seconds (at least 1) until one token is back. Reads and WebSockets are not limited. The check runs after
+authentication (:func:`app.api.deps.current_principal`), so a missing or bad token is still a 401 and never
+fills a bucket.
 
 **Redis, one Lua script.** The state is one hash per token (``tokens``, ``ts``) with an expiry of the time
 to refill it completely; several API replicas share it. The script reads, refills, takes and writes in one
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import threading
 import time
 from dataclasses import dataclass
@@ -35,12 +37,23 @@ from redis.retry import Retry
 
 from app.api.errors import ApiError
 
-__all__ = ["KEY_PREFIX", "MUTATING", "RETRY_S", "RateLimited", "RateLimiter", "Verdict", "quick_redis"]
+__all__ = ["KEY_PREFIX", "MUTATING", "NEVER_LIMITED", "RETRY_S", "RateLimited", "RateLimiter", "Verdict",
+           "counts", "quick_redis"]
 
 log = logging.getLogger(__name__)
 
 #: the methods that count
 MUTATING = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+#: the routes that stop something are never refused for the rate: a guide holding a drive button or an
+#: operator sending many goals must still be able to stop the robot or abort the flight at once
+NEVER_LIMITED = re.compile(r"^/api/v1/(robots/[^/]+/stop|virgil/sessions/[^/]+/stop|missions/[^/]+/abort)$")
+
+
+def counts(method: str, path: str) -> bool:
+    """Whether a request (or a route, by its path template) counts against its token's rate limit."""
+    return method in MUTATING and path.startswith("/api/v1/") and NEVER_LIMITED.match(path) is None
+
 
 #: Redis key of a token's bucket: this prefix and the token's SHA-256
 KEY_PREFIX = "cloudnav:ratelimit:"

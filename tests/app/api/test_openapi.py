@@ -7,6 +7,7 @@ from fastapi.routing import APIRoute
 
 from app.api.auth import Role
 from app.api.main import ROUTERS
+from app.api.ratelimit import NEVER_LIMITED
 
 ERROR_REF = "#/components/schemas/ErrorPublic"
 ALL_ROLES = frozenset(Role)
@@ -128,7 +129,11 @@ def test_rate_limit_body_limit_and_broker_outage_are_declared_where_they_apply(a
         where, responses = f"{method.upper()} {path}", op["responses"]
         route = routes[(method, path)]
         authenticated = any(_named(d, "current_principal") for d in _walk(route.dependant))
-        if method in ("post", "put", "patch", "delete") and path.startswith("/api/v1/") and authenticated:
+        stop = NEVER_LIMITED.match(path) is not None  # stops are never refused for the rate
+        if stop and "429" in responses:
+            problems.append(f"{where}: a stop, never rate-limited, but declares 429")
+        if method in ("post", "put", "patch", "delete") and path.startswith("/api/v1/") and authenticated \
+                and not stop:
             if "429" not in responses:
                 problems.append(f"{where}: rate-limited but no 429")
             else:

@@ -131,3 +131,20 @@ def test_every_mutating_api_route_is_counted():
     mutating = [r for r in routes if r.methods & MUTATING and r.path.startswith("/api/v1/")]
     assert len(mutating) >= 11
     assert [f"{r.methods} {r.path}" for r in mutating if not depends_on_auth(r.dependant)] == []
+
+
+def test_stops_are_never_refused_for_the_rate(limited, token):
+    """A guide holding a drive button can empty the bucket: the stop and the abort must still get through
+    (the robot is unknown here, so the answer is 404, never 429), and the OpenAPI does not promise a 429."""
+    while _mutate(limited, token).status_code != 429:
+        pass
+    for path in ("/api/v1/robots/robot-x/stop", "/api/v1/virgil/sessions/robot-x/stop",
+                 "/api/v1/missions/m-x/abort"):
+        r = limited.post(path, headers=bearer(token))
+        assert r.status_code != 429, (path, r.text)
+    assert limited.post("/api/v1/robots/robot-x/goal", json={"x_m": 1, "y_m": 1},
+                        headers=bearer(token)).status_code == 429
+    paths = limited.get("/openapi.json").json()["paths"]
+    assert "429" not in paths["/api/v1/robots/{robot_id}/stop"]["post"]["responses"]
+    assert "429" not in paths["/api/v1/missions/{mission_id}/abort"]["post"]["responses"]
+    assert "429" in paths["/api/v1/robots/{robot_id}/goal"]["post"]["responses"]
