@@ -1,5 +1,6 @@
-"""The three Courier apps (thesis §9.2) in a real browser (Debian chromium via Playwright) on the live system: the
-API with its Courier Service Manager, the navigator and one real simulated robot docked on the G4S office map.
+"""The three Courier apps (thesis §9.2) in a real browser (Debian chromium via Playwright) on the live system:
+the API with its Courier Service Manager, the navigator and one real simulated robot docked on the G4S office
+map.
 
 Each page loads with no Content-Security-Policy violation, no console error and no request to any host but the
 server, and fits a phone (390x844) and a tablet (1024x768) without sideways scrolling; the kiosk wizard's
@@ -33,9 +34,9 @@ CSP_PROBE = ("window.__csp = []; document.addEventListener('securitypolicyviolat
 
 @pytest.fixture(scope="module")
 def own_redis(tmp_path_factory):
-    """A Redis of this module's own: the Courier manager's leases (``cloudnav:courier:lease:dispatch``) are not
-    namespaced, so an API of another test session on a shared Redis would hold the dispatcher's lease and no
-    visit here would get a robot."""
+    """A Redis of this module's own: the Courier manager's leases (``cloudnav:courier:lease:dispatch``) are
+    not namespaced, so an API of another test session on a shared Redis would hold the dispatcher's lease and
+    no visit here would get a robot."""
     from cloudnav.services import start_embedded_redis
 
     proc, url = start_embedded_redis(tmp_path_factory.mktemp("courier-redis"))
@@ -46,7 +47,7 @@ def own_redis(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def courier_system(tmp_path_factory, own_redis, datasets):
-    """The API (with the Courier manager), the navigator and one simulated robot at its dock on the office map."""
+    """The API (with the Courier manager), the navigator and one simulated robot docked on the office map."""
     s = System(tmp_path_factory.mktemp("courier"), own_redis)
     try:
         s.identity("robot", RID)  # enrolled before the router opens
@@ -264,7 +265,8 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
         .observe(document.getElementById('state'), { attributes: true, attributeFilter: ['data-state'] });
       new MutationObserver(() => { const v = document.getElementById('robot-top').dataset.lights;
                                    if (v) window.__lights.add(v); })
-        .observe(document.getElementById('robot-top'), { attributes: true, attributeFilter: ['data-lights'] });
+        .observe(document.getElementById('robot-top'),
+                 { attributes: true, attributeFilter: ['data-lights'] });
     }""")
 
     # the visitor registers, asking for the robot
@@ -300,14 +302,16 @@ def test_visit_story_across_kiosk_receiver_and_tablet(courier_system, tokens, br
     # the tablet: coming to the reception, then ready with Start enabled
     def coming():
         shown = t.get_by_test_id("state").get_attribute("data-state")
-        assert shown in ("docked", "going_to_ready", "ready"), (shown, robot(s), t.evaluate("() => window.__states"))
+        assert shown in ("docked", "going_to_ready", "ready"), (shown, robot(s),
+                                                                 t.evaluate("() => window.__states"))
         return shown in ("going_to_ready", "ready")
 
     try:
         wait_until(coming, 30, 0.2, "the tablet showing the robot coming")
     except AssertionError:
         print("robot:", robot(s), "\nvisits:", s.http.get("/api/v1/courier/visits").json()[:2],
-              "\nevents:", [e["name"] + " " + e["message"] for e in s.http.get("/api/v1/courier/events").json()][-15:],
+              "\nevents:", [f"{e['name']} {e['message']}"
+                            for e in s.http.get("/api/v1/courier/events").json()][-15:],
               "\ntablet states:", t.evaluate("() => window.__states"))
         raise
     assert "going_to_ready" in t.evaluate("() => window.__states"), "the tablet never showed the robot coming"
@@ -384,8 +388,8 @@ def test_declined_no_robot_and_an_alert(courier_system, tokens, browser, shots):
     k.get_by_test_id("step-name").wait_for(timeout=5_000)
     assert k.locator("#visitor-name").input_value() == ""
 
-    # the receiver is alerted (the manager writes this alert when the robot escorting their visitor is blocked;
-    # here it is written to the store as another API replica would: the channel polls the store every 1 s)
+    # the receiver is alerted (the manager writes this alert when the robot escorting their visitor is
+    # blocked; here it is written to the store as another API replica would: the channel polls it every 1 s)
     store = CourierStore(Store(f"sqlite:///{s.root / 'data' / 'cloudnav.sqlite3'}"))
     store.add_events([CourierEvent("courier.alert", "the robot is blocked: please come to meet your visitor",
                                    "warning", robot_id=RID, visit_id=visit_id, receiver_id=RECEIVER,

@@ -57,7 +57,7 @@ function render() {
   const live = document.body.dataset.live === "1";
   for (const b of document.querySelectorAll("button.cmd")) b.disabled = !live || !(r.commands || []).includes(b.dataset.cmd);
   $("battery").textContent = r.battery_pct == null ? "battery –" : `battery ${Math.round(r.battery_pct)} %`;
-  $("link").textContent = r.link_ok ? "connected" : "connection problem";
+  $("link").textContent = !live ? "robot link: unknown" : r.link_ok ? "robot link OK" : "robot link problem";
   $("link").dataset.ok = r.link_ok ? "1" : "0";
   drawLights();
 }
