@@ -29,12 +29,12 @@ up: install
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
-	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control
+	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control app/coordinator/machine.py app/coordinator/priorities.py app/coordinator/courier/machine.py app/coordinator/virgil/session.py app/coordinator/virgil/catalogue.py app/coordinator/virgil/obstacles.py
 
 test: install browser
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
-	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control
+	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control app/coordinator/machine.py app/coordinator/priorities.py app/coordinator/courier/machine.py app/coordinator/virgil/session.py app/coordinator/virgil/catalogue.py app/coordinator/virgil/obstacles.py
 	$(BIN)/python -m pytest
 
 bench: install
