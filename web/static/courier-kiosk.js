@@ -180,6 +180,8 @@ function renderVisit() {
   clearTimeout(st.resetTimer);
   const after = RESET_AFTER_S[v.state];
   if (after) st.resetTimer = setTimeout(restart, after * 1000);
+  $("wait-reset").hidden = !after;
+  $("wait-reset").textContent = after ? `This screen starts again by itself in ${after} seconds.` : "";
 }
 
 async function cancelVisit() {
