@@ -22,11 +22,15 @@ scratch also the navigator's turn on the spot towards a local goal behind
 
 Metrics (CrowdNav / HuNavSim): success, collision and timeout rates; time to goal and path length ratio
 (successful episodes); minimum distance to people (surface to surface); danger frequency (share of time
-closer than 0.2 m); time stopped; freezing (share of episodes with a stop > 2 s while the planner's latest
-path reaches the goal);
+closer than 0.2 m); time stopped; the longest stop of an episode (mean over episodes; any stop, path or not,
+from the driven poses: slower than 0.02 m/s and 0.05 rad/s); freezing (share of episodes with a stop > 2 s
+while the planner's latest path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
-Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh]``.
+Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--react] [--keep-right]``
+(``--react``: PF-MPEPC predicts that people react to each candidate's robot path,
+``PFMPEPCParams.people_react``; ``--keep-right``: it passes a person walking head-on on the right,
+``PFMPEPCParams.keep_right``; both off by default, issue 11).
 The default (3 seeds, everything) takes about 12 minutes on one core of the shared 2-core machine.
 """
 
@@ -45,6 +49,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from agents.ground_robot.control.params import KeepRight, PeopleReaction  # noqa: E402
 from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
 from app.navigation.crowd.baseline import ReplanEveryLoop  # noqa: E402
 from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
@@ -195,6 +200,28 @@ def run(name: str, planner_name: str, seed: int) -> EpisodeResult:
     return run_episode(world, planner, nav, cfg)
 
 
+def longest_stop_s(poses: np.ndarray, dt_s: float = 0.1, below_mps: float = 0.02,
+                   below_radps: float = 0.05) -> float:
+    """Longest run of world steps (s) in which the robot moved slower than ``below_mps`` and turned slower
+    than ``below_radps``, from the driven poses ``(N, 3)`` (x_m, y_m, theta_rad) one world step apart.
+
+    >>> longest_stop_s(np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0, 0], [0.1, 0, 0], [0.2, 0, 0]], float))
+    0.2
+    >>> longest_stop_s(np.zeros((1, 3)))   # no step
+    0.0
+    """
+    p = np.asarray(poses, dtype=float)
+    if len(p) < 2:
+        return 0.0
+    v = np.hypot(*np.diff(p[:, :2], axis=0).T) / dt_s
+    w = np.abs(np.angle(np.exp(1j * np.diff(p[:, 2])))) / dt_s
+    best = run = 0
+    for still in (v < below_mps) & (w < below_radps):
+        run = run + 1 if still else 0
+        best = max(best, run)
+    return round(best * dt_s, 9)
+
+
 def summarise(results: list[EpisodeResult]) -> dict[str, float]:
     """Rates and means over episodes."""
     n = len(results)
@@ -213,13 +240,14 @@ def summarise(results: list[EpisodeResult]) -> dict[str, float]:
                             if math.isfinite(r.min_person_distance_m)]),
         "danger": mean([r.danger_fraction for r in results]),
         "stopped_s": mean([r.time_stopped_s for r in results]),
+        "longest_stop_s": mean([longest_stop_s(r.poses) for r in results]),
         "freezing": sum(r.longest_stop_with_path_s > 2.0 for r in results) / n,
         "jerk": mean([r.mean_jerk_mps3 for r in results]),
     }
 
 
 COLS = ("success", "collision", "timeout", "time_s", "length_ratio", "min_dist_m", "danger", "stopped_s",
-        "freezing", "jerk")
+        "longest_stop_s", "freezing", "jerk")
 
 
 def table(name: str, rows: dict[str, dict[str, float]], n_seeds: int) -> str:
@@ -244,11 +272,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="PF-MPEPC brakes whenever every candidate is likely to collide (evade_min_s None)")
     ap.add_argument("--no-rotate", action="store_true",
                     help="never turn on the spot towards a local goal behind (rotate_in_place_rad None)")
+    ap.add_argument("--react", action="store_true",
+                    help="PF-MPEPC predicts people reacting to each candidate's robot path (people_react)")
+    ap.add_argument("--keep-right", action="store_true",
+                    help="PF-MPEPC passes a person walking head-on on the right (keep_right)")
     args = ap.parse_args(argv)
     NAV = replace(NAV, lookahead_m=args.lookahead,
                   rotate_in_place_rad=None if args.no_rotate else NAV.rotate_in_place_rad,
                   pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle,
-                                  evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s))
+                                  evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s,
+                                  people_react=PeopleReaction() if args.react else NAV.pfmpepc.people_react,
+                                  keep_right=KeepRight() if args.keep_right else NAV.pfmpepc.keep_right))
     scenarios = [s for s in args.scenarios.split(",") if s]
     planners = [p for p in args.planners.split(",") if p]
     t_all = time.perf_counter()

@@ -71,8 +71,9 @@ def predict_kernel(  # type: ignore[no-untyped-def]
     C = cand.shape[0]
     H = motion.shape[0]
     M = motion.shape[1]
-    P = people.shape[0]
-    S = people.shape[1]
+    P = people.shape[1]
+    S = people.shape[2]
+    per_cand = people.shape[0] > 1
     keep = parts.shape[0] > 0
     x = np.empty(M)
     y = np.empty(M)
@@ -128,6 +129,7 @@ def predict_kernel(  # type: ignore[no-untyped-def]
         t3 = 0.0
         cmax = 0.0
         first = H + 1
+        pc = c if per_cand else 0
         mean_xyth[c, 0, 0] = pose0[0]
         mean_xyth[c, 0, 1] = pose0[1]
         mean_xyth[c, 0, 2] = pose0[2]
@@ -256,8 +258,8 @@ def predict_kernel(  # type: ignore[no-untyped-def]
                     sidx = min(i + 1, S - 1)
                     dmin = 1e300
                     for p in range(P):
-                        qx = xm - people[p, sidx, 0]
-                        qy = ym - people[p, sidx, 1]
+                        qx = xm - people[pc, p, sidx, 0]
+                        qy = ym - people[pc, p, sidx, 1]
                         dp = math.sqrt(qx * qx + qy * qy)
                         if dp < dmin:
                             dmin = dp
@@ -337,3 +339,151 @@ def predict_kernel(  # type: ignore[no-untyped-def]
         terms[c, 3] = t3
         coll[c] = cmax
         first_coll[c] = first
+
+
+@numba.njit(cache=False, error_model="numpy")
+def _blocked_at(grid1, o1x, o1y, res1, grid2, o2x, o2y, res2, x, y, inscribed):  # type: ignore[no-untyped-def]
+    c = max(_grid_cost(grid1, o1x, o1y, 1.0 / res1, x, y), _grid_cost(grid2, o2x, o2y, 1.0 / res2, x, y))
+    return c >= inscribed
+
+
+@numba.njit(cache=False, error_model="numpy")
+def react_kernel(  # type: ignore[no-untyped-def]
+    ppl, rob, dt, A, B, dt_pred, tau, c_push, c_side, c_behind, cos_fov, tie, commit, max_side, max_back,
+    min_speed, r_sum, grid1, o1x, o1y, res1, grid2, o2x, o2y, res2, inscribed, out,
+):
+    """The loop of ``interaction.react_people`` (people reacting to each candidate's robot path)."""
+    C = rob.shape[0]
+    SR = rob.shape[1]
+    P = ppl.shape[0]
+    S = ppl.shape[1]
+    for c in range(C):
+        for p in range(P):
+            for k in range(S):
+                out[c, p, k, 0] = ppl[p, k, 0]
+                out[c, p, k, 1] = ppl[p, k, 1]
+            u0x = (ppl[p, 1, 0] - ppl[p, 0, 0]) / dt
+            u0y = (ppl[p, 1, 1] - ppl[p, 0, 1]) / dt
+            sp = math.sqrt(u0x * u0x + u0y * u0y)
+            if sp < min_speed:
+                continue
+            ex = u0x / sp
+            ey = u0y / sp
+            rx_ = ey  # the person's right
+            ry_ = -ex
+            qx = ppl[p, 0, 0]
+            qy = ppl[p, 0, 1]
+            ux = u0x
+            uy = u0y
+            fixed = 0.0
+            for k in range(S - 1):
+                kr = min(k, SR - 1)
+                k1 = min(kr + 1, SR - 1)
+                k0 = max(kr - 1, 0)
+                span = dt * max(1, k1 - k0)
+                vrx = (rob[c, k1, 0] - rob[c, k0, 0]) / span
+                vry = (rob[c, k1, 1] - rob[c, k0, 1]) / span
+                relx = qx - rob[c, kr, 0]
+                rely = qy - rob[c, kr, 1]
+                d = math.sqrt(relx * relx + rely * rely)
+                dd = max(d, 1e-9)
+                nx = relx / dd
+                ny = rely / dd
+                sl = math.sqrt(vrx * vrx + vry * vry) * dt_pred
+                evx = 0.0
+                evy = 0.0
+                if sl > 1e-12:
+                    evx = vrx * dt_pred / sl
+                    evy = vry * dt_pred / sl
+                r2x = relx - sl * evx
+                r2y = rely - sl * evy
+                d2 = max(math.sqrt(r2x * r2x + r2y * r2y), 1e-9)
+                b = max(0.5 * math.sqrt(max((dd + d2) ** 2 - sl * sl, 1e-18)), 1e-9)
+                g = (dd + d2) / (4.0 * b)
+                gx = g * (relx / dd + r2x / d2)
+                gy = g * (rely / dd + r2y / d2)
+                s = A * math.exp(-max(b - r_sum, 0.0) / B)
+                if not (-(nx * ex + ny * ey) >= cos_fov):
+                    s = c_behind * s
+                lat = relx * rx_ + rely * ry_
+                side = 1.0 if abs(lat) <= tie else (1.0 if lat > 0.0 else -1.0)
+                if fixed != 0.0:
+                    side = fixed
+                elif s > commit:
+                    fixed = side
+                ax = (u0x - ux) / tau + s * (c_push * gx + c_side * side * rx_)
+                ay = (u0y - uy) / tau + s * (c_push * gy + c_side * side * ry_)
+                nux = ux + dt * ax
+                nuy = uy + dt * ay
+                v_lat = nux * rx_ + nuy * ry_
+                v_lon = max(nux * ex + nuy * ey, -max_back)
+                v_lat = min(max(v_lat, -max_side), max_side)
+                nux = v_lon * ex + v_lat * rx_
+                nuy = v_lon * ey + v_lat * ry_
+                nqx = qx + dt * nux
+                nqy = qy + dt * nuy
+                if (_blocked_at(grid1, o1x, o1y, res1, grid2, o2x, o2y, res2, nqx, nqy, inscribed)
+                        and not _blocked_at(grid1, o1x, o1y, res1, grid2, o2x, o2y, res2, qx, qy, inscribed)):
+                    nux = v_lon * ex
+                    nuy = v_lon * ey
+                    nqx = qx + dt * nux
+                    nqy = qy + dt * nuy
+                qx = nqx
+                qy = nqy
+                ux = nux
+                uy = nuy
+                out[c, p, k + 1, 0] = qx
+                out[c, p, k + 1, 1] = qy
+
+
+@numba.njit(cache=False, error_model="numpy")
+def nominal_kernel(pose0, vel0, cand, gamma, kk, hh, vmax, vmin, wmax, amax, dwmax, dt, out):  # type: ignore[no-untyped-def]
+    """The loop of ``interaction.nominal_robot_xy``: each candidate's noise-free closed loop."""
+    C = cand.shape[0]
+    H = out.shape[1] - 1
+    for c in range(C):
+        b0 = pose0[2] + cand[c, 1]
+        tx = pose0[0] + cand[c, 0] * math.cos(b0)
+        ty = pose0[1] + cand[c, 0] * math.sin(b0)
+        tt = b0 + cand[c, 2]
+        x = pose0[0]
+        y = pose0[1]
+        th = pose0[2]
+        vp = vel0[0]
+        wp = vel0[1]
+        out[c, 0, 0] = x
+        out[c, 0, 1] = y
+        for i in range(H):
+            dx = tx - x
+            dy = ty - y
+            rho = math.sqrt(dx * dx + dy * dy)
+            bear = math.atan2(dy, dx) if rho > 0.0 else th
+            al = _wrap(bear - th)
+            be = _wrap(tt - bear)
+            ca = math.cos(al)
+            v = gamma * rho * ca
+            om = kk * al + gamma * ca * _sin_over_x(al) * (al - hh * be)
+            s_v = 1.0
+            if v > vmax:
+                s_v = vmax / v
+            if vmin < 0.0 and v < vmin:
+                s_v = vmin / v
+            s_w = 1.0
+            if abs(om) > wmax:
+                s_w = wmax / abs(om)
+            s = min(s_v, s_w)
+            v = v * s
+            om = om * s
+            if vmin >= 0.0:
+                v = min(max(v, vmin), vmax)
+            v = min(max(v, vp - amax * dt), vp + amax * dt)
+            om = min(max(om, wp - dwmax * dt), wp + dwmax * dt)
+            rot = 0.5 * om * dt
+            trans = v * dt * _sin_over_x(rot)
+            x += trans * math.cos(th + rot)
+            y += trans * math.sin(th + rot)
+            th += 2.0 * rot
+            out[c, i + 1, 0] = x
+            out[c, i + 1, 1] = y
+            vp = v
+            wp = om

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-__all__ = ["CostmapParams", "MotionNoise", "PFMPEPCParams", "VFHParams"]
+__all__ = ["CostmapParams", "KeepRight", "MotionNoise", "PFMPEPCParams", "PeopleReaction", "VFHParams"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,58 @@ class CostmapParams:
     occupied_threshold: int = 65
     """Occupancy-grid value (0..100, -1 unknown) from which a cell counts as an obstacle."""
     unknown_is_obstacle: bool = False
+
+
+@dataclass(frozen=True)
+class PeopleReaction:
+    """How predicted people react to the robot (:mod:`.interaction`; not in the thesis, issue 11).
+
+    A person walking at least ``min_speed_mps`` keeps its tracked velocity as the desired one
+    (relaxation ``tau_s``) and is pushed, times ``c_push``, by the robot's repulsive potential
+    ``strength_mps2 * range_m * exp(-(b - radii) / range_m)`` on the ellipse that the robot's nominal
+    velocity times ``dt_pred_s`` stretches ahead of it (Helbing & Molnar 1995, eqs. 3-4), and
+    sideways, times ``c_side`` of the same magnitude, away from the robot's side (its right when
+    within ``tie_m`` of the robot's line; the side is kept once the push exceeds ``commit_mps2``);
+    ``c_behind`` outside ``fov_half_rad`` of its walking direction; sideways speed at most
+    ``max_side_mps``, backwards at most ``max_back_mps``.
+    Defaults: Helbing & Molnar's V0 / sigma = 2.1 / 0.3 m, tau, prediction time, field of view and c.
+    """
+
+    strength_mps2: float = 7.0
+    range_m: float = 0.3
+    dt_pred_s: float = 2.0
+    tau_s: float = 0.5
+    c_push: float = 1.0
+    c_side: float = 0.5
+    c_behind: float = 0.5
+    fov_half_rad: float = math.radians(100.0)
+    tie_m: float = 0.05
+    commit_mps2: float = 0.2
+    max_side_mps: float = 0.6
+    max_back_mps: float = 0.6
+    min_speed_mps: float = 0.3
+
+
+@dataclass(frozen=True)
+class KeepRight:
+    """Keep right of a person walking head-on (:mod:`.convention`; not in the thesis, issue 11).
+
+    A person counts when walking at least ``min_speed_mps`` within ``oncoming_rad`` of head-on along
+    the path, ahead of the robot within ``range_m`` and within ``band_m`` of the path's line. The
+    local goal moves across the path so the robot passes ``pass_m`` (centre to centre) to the
+    person's side, right first, at most ``max_shift_m``, onto a point of cost at most ``max_cost``
+    (searched in steps of ``step_m``); a side leaving less than ``min_pass_m`` is not taken.
+    """
+
+    range_m: float = 6.0
+    band_m: float = 1.2
+    oncoming_rad: float = math.radians(45.0)
+    min_speed_mps: float = 0.3
+    pass_m: float = 0.8
+    min_pass_m: float = 0.3
+    max_shift_m: float = 0.8
+    max_cost: float = 60.0
+    step_m: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -107,6 +159,12 @@ class PFMPEPCParams:
     first likely collision comes latest is driven if that is at least this far ahead (ties: lowest J),
     instead of braking; the next cycle predicts again. None: always brake (blocked). Not in the thesis,
     which leaves this case to the recovery behaviours."""
+    people_react: PeopleReaction | None = None
+    """Predict that walking people give way to each candidate's robot path (:mod:`.interaction`);
+    None: the given (constant-velocity) prediction as it is, for every candidate."""
+    keep_right: KeepRight | None = None
+    """Move the local goal to pass a person walking head-on on the robot's right (:mod:`.convention`);
+    None: the goal as given."""
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1 or self.n_particles < 1 or self.n_candidates < 2:

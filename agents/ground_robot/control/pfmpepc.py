@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -62,6 +62,7 @@ __all__ = [
     "Prediction",
     "PredictionNoise",
     "draw_prediction_noise",
+    "field_for_candidates",
     "obstacle_field_for",
     "pfmpepc_plan",
     "predict",
@@ -104,7 +105,9 @@ def draw_prediction_noise(rng: np.random.Generator, params: PFMPEPCParams) -> Pr
 class ObstacleField:
     """What c_obs of (8.28) is made of: costmaps (max of them) and predicted people.
 
-    ``people_xy_m`` is (P, S, 2) at prediction steps 0..S-1 (last held), or None.
+    ``people_xy_m`` is (P, S, 2) at prediction steps 0..S-1 (last held), or None; or (C, P, S, 2),
+    one prediction per candidate (people reacting to each candidate's robot path,
+    :func:`field_for_candidates`), in which case :meth:`cost` takes points ``(C, ..., 2)``.
     """
 
     costmaps: tuple[Costmap, ...]
@@ -117,10 +120,13 @@ class ObstacleField:
         c = np.zeros(xy_m.shape[:-1])
         for cm in self.costmaps:
             c = np.maximum(c, cm.cost_at(xy_m))
-        if self.people_xy_m is not None and self.people_xy_m.shape[0] > 0:
-            s = min(step, self.people_xy_m.shape[1] - 1)
-            ppl = self.people_xy_m[:, s, :]  # (P, 2)
-            d = np.hypot(xy_m[..., None, 0] - ppl[:, 0], xy_m[..., None, 1] - ppl[:, 1]).min(axis=-1)
+        ppl_all = self.people_xy_m
+        if ppl_all is not None and ppl_all.shape[-3] > 0:
+            s = min(step, ppl_all.shape[-2] - 1)
+            ppl = ppl_all[..., s, :]  # (P, 2) or (C, P, 2)
+            if ppl.ndim == 3:  # per candidate: points (C, ..., 2)
+                ppl = ppl.reshape((ppl.shape[0],) + (1,) * (xy_m.ndim - 2) + ppl.shape[1:])
+            d = np.hypot(xy_m[..., None, 0] - ppl[..., 0], xy_m[..., None, 1] - ppl[..., 1]).min(axis=-1)
             d = np.maximum(d - self.people_radius_m, 0.0)
             c = np.maximum(c, np.where(d <= 0.0, INSCRIBED, inflation_cost(d, self.costmap_params)))
         return c
@@ -141,6 +147,24 @@ def obstacle_field_for(problem: LocalPlanProblem, params: PFMPEPCParams) -> Obst
     if ppl is not None and ppl.ndim == 2:
         ppl = ppl[:, None, :]
     return ObstacleField(tuple(maps), ppl, problem.people_radius_m, cparams)
+
+
+def field_for_candidates(robot_pose: Any, robot_velocity: Any, candidates: Any, field: ObstacleField,
+                         params: PFMPEPCParams) -> ObstacleField:
+    """The field with people predicted per candidate to give way to its robot path (``params.people_react``).
+
+    Unchanged when there is nobody, no reaction model, or people without a motion (one step).
+    """
+    ppl = field.people_xy_m
+    if (params.people_react is None or ppl is None or ppl.ndim != 3 or ppl.shape[0] == 0
+            or ppl.shape[1] < 2):
+        return field
+    from .interaction import nominal_robot_xy_fast, react_people_fast
+
+    rob = nominal_robot_xy_fast(robot_pose, robot_velocity, candidates, params, steps=params.horizon_steps)
+    per_cand = react_people_fast(ppl, rob, params.dt_s, params.people_react, params.robot_radius_m,
+                            field.people_radius_m, field.costmaps)
+    return replace(field, people_xy_m=per_cand)
 
 
 @dataclass(frozen=True)
@@ -193,11 +217,11 @@ def predict(
     >>> bool(pr.cost[0] < pr.cost[1])        # moving to the goal beats standing still
     True
     """
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"unknown backend {backend!r}")
     if backend == "numpy":
         return predict_numpy(robot_pose, robot_velocity, goal_pose, candidates, field, params, noise,
                              keep_particles=keep_particles)
-    if backend != "numba":
-        raise ValueError(f"unknown backend {backend!r}")
     return _predict_numba(robot_pose, robot_velocity, goal_pose, candidates, field, params, noise,
                           keep_particles=keep_particles)
 
@@ -218,6 +242,7 @@ def _predict_numba(
 ) -> Prediction:
     from ._kernel import predict_kernel
 
+    field = field_for_candidates(robot_pose, robot_velocity, candidates, field, params)
     H, M = params.horizon_steps, params.n_particles
     cand = np.ascontiguousarray(np.atleast_2d(np.asarray(candidates, dtype=float)))
     C = cand.shape[0]
@@ -227,6 +252,8 @@ def _predict_numba(
     while len(grids) < 2:
         grids.append((_EMPTY_GRID, 0.0, 0.0, 1.0))
     people = field.people_xy_m if field.people_xy_m is not None else np.zeros((0, 1, 2))
+    if people.ndim == 3:  # one prediction shared by every candidate
+        people = people[None]
     terms = np.zeros((C, 4))
     command = np.zeros((C, 2))
     mean_xyth = np.zeros((C, H + 1, 3))
@@ -274,6 +301,7 @@ def predict_numpy(
     keep_particles: bool = False,
 ) -> Prediction:
     """The numpy path of :func:`predict`: arrays over candidates x particles, a loop over steps."""
+    field = field_for_candidates(robot_pose, robot_velocity, candidates, field, params)
     H, M, dt = params.horizon_steps, params.n_particles, params.dt_s
     cand = np.atleast_2d(np.asarray(candidates, dtype=float))
     C = cand.shape[0]
@@ -482,6 +510,14 @@ def pfmpepc_plan(
                                pose0[None, :].copy(), 0.0)
     t_start = time.perf_counter() if time_budget_s is not None else 0.0
     field = obstacle_field_for(problem, params)
+    shift = 0.0
+    if params.keep_right is not None:  # pass a person walking head-on on the right (issue 11)
+        from .convention import keep_right_goal
+
+        goal, shift = keep_right_goal(pose0, problem.goal_pose, field.people_xy_m, params.dt_s,
+                                      params.keep_right, field.costmaps)
+        if shift != 0.0:
+            problem = replace(problem, goal_pose=goal)
     noise = draw_prediction_noise(rng, params)
     n1, n2, n_elite = round_sizes(params)
     cand1 = sample_candidates(rng, n1, params, seed_candidates(problem, warm_start_pose))
@@ -531,5 +567,6 @@ def pfmpepc_plan(
             "choice": mode,
             "cost_terms": tuple(float(x) for x in best_pred.terms[0]),
             "rounds": rounds,
+            "keep_right_shift_m": shift,
         },
     )

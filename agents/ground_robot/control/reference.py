@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from .contract import LocalPlanProblem, LocalPlanResult, PlanStatus
+from .convention import keep_right_goal
 from .costmap import Costmap
 from .params import PFMPEPCParams
-from .pfmpepc import ObstacleField, PredictionNoise, obstacle_field_for, round_sizes
+from .pfmpepc import ObstacleField, PredictionNoise, field_for_candidates, obstacle_field_for, round_sizes
 
 __all__ = ["ReferencePrediction", "reference_plan", "reference_predict"]
 
@@ -56,11 +57,13 @@ def _grid(cm: Costmap, x: float, y: float) -> float:
     return 0.0
 
 
-def _obstacle_cost(field: ObstacleField, x: float, y: float, step: int) -> float:
+def _obstacle_cost(field: ObstacleField, x: float, y: float, step: int, cand: int = 0) -> float:
     c = 0.0
     for cm in field.costmaps:
         c = max(c, _grid(cm, x, y))
     ppl = field.people_xy_m
+    if ppl is not None and ppl.ndim == 4:  # one prediction per candidate
+        ppl = ppl[cand]
     if ppl is not None and ppl.shape[0] > 0:
         s = min(step, ppl.shape[1] - 1)
         d = min(math.hypot(x - float(p[s, 0]), y - float(p[s, 1])) for p in ppl)
@@ -113,7 +116,8 @@ def reference_predict(
     out_first: list[int] = []
     out_res: list[int] = []
     out_mean: list[list[tuple[float, float]]] = []
-    for cand in np.asarray(candidates, dtype=float).reshape(-1, 3).tolist():
+    field = field_for_candidates(robot_pose, robot_velocity, candidates, field, params)
+    for ci, cand in enumerate(np.asarray(candidates, dtype=float).reshape(-1, 3).tolist()):
         tx, ty, tt = _pose(rx0, ry0, rt0, cand[0], cand[1], cand[2])
         xs = [[rx0, ry0, rt0] for _ in range(M)]
         tps = [[tx, ty, tt] for _ in range(M)]
@@ -183,7 +187,7 @@ def reference_predict(
                 tps[m] = list(_pose(x, y, th, o_r, o_a, o_b))
                 # cost terms at x(k+i+1|k)
                 pos += (x - gx) ** 2 + (y - gy) ** 2
-                c = _obstacle_cost(field, x, y, i + 1)
+                c = _obstacle_cost(field, x, y, i + 1, ci)
                 obs += c * c
                 ncoll += c >= params.collision_cost
                 sx += x
@@ -249,6 +253,12 @@ def reference_plan(
     if math.hypot(gx - rx, gy - ry) <= params.goal_tolerance_m:
         return LocalPlanResult(PlanStatus.GOAL_REACHED, brake(), None, np.array([[rx, ry, rt]]), 0.0)
     field = obstacle_field_for(problem, params)
+    if params.keep_right is not None:  # the same convention as pfmpepc_plan (a pure function)
+        goal, shift = keep_right_goal((rx, ry, rt), problem.goal_pose, field.people_xy_m, dt,
+                                      params.keep_right, field.costmaps)
+        if shift != 0.0:
+            problem = replace(problem, goal_pose=goal)
+            gx, gy, gt = goal
     H, M = params.horizon_steps, params.n_particles
     noise = PredictionNoise(motion=rng.standard_normal((H, M, 3)), ep=rng.standard_normal((H, M, 3)),
                             resample_u=rng.random(H))

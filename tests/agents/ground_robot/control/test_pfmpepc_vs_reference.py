@@ -94,8 +94,9 @@ def test_degenerate_candidates_at_rest_equal_reference(backend):
 
 def _head_on():
     """A person walking straight at the robot at 1.2 m/s, 1.6 m ahead: over the 4 s horizon the
-    constant-velocity prediction crosses every trajectory, standing still included."""
-    params = PFMPEPCParams(n_candidates=60, n_particles=12)
+    constant-velocity prediction crosses every trajectory, standing still included (people who give
+    way are off: this is the rule for people predicted not to)."""
+    params = PFMPEPCParams(n_candidates=60, n_particles=12, people_react=None)
     t = np.arange(params.horizon_steps + 1) * params.dt_s
     person = np.stack([1.6 - 1.2 * t, np.zeros_like(t)], axis=1)[None]
     return params, LocalPlanProblem((0.0, 0.0, 0.0), (0.2, 0.0), (3.0, 0.0, 0.0), people_xy_m=person)
