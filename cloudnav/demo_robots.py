@@ -1,18 +1,22 @@
-"""Demo errands for the simulated robots of ``cloudnav up``: each robot is sent, through the API, from one
-office pose to the next (the navigator plans and keeps the path, the robot drives it with PF-MPEPC among the
-simulated people), so a new user sees the robots at work at once. Stops with the process.
+"""The automatic clients and the service pages of ``cloudnav up``.
 
-The demo loops (these errands and :mod:`cloudnav.demo_missions`) are automatic clients: ``cloudnav up`` gives
-them a ``service`` token of their own (:func:`automatic_token`), so an operator's stop, goal or command holds
-the robot or drone and the API refuses their requests (409 ``operator_hold``) until the operator releases it;
-they then wait and try again, logging the pause once."""
+The demo loops (:mod:`cloudnav.demo_missions`, and these robot errands, which ``cloudnav up`` no longer
+runs on the office robots: they are the Courier's, and an errand would fight the Courier Service Manager)
+are automatic clients: ``cloudnav up`` gives them a ``service`` token of their own (:func:`automatic_token`),
+so an operator's stop, goal or command holds the robot or drone and the API refuses their requests (409
+``operator_hold``) until the operator releases it; they then wait and try again, logging the pause once.
+
+:func:`service_pages` issues the tokens of the Courier and Virgil pages (kiosk, a receiver's phone, each
+robot's tablet, the Virgil guide and wide screen; the previous run's revoked) and :func:`page_lines` writes
+the lines ``cloudnav up`` prints, one per page with its token in the address's fragment."""
 
 from __future__ import annotations
 
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 log = logging.getLogger(__name__)
 
@@ -22,9 +26,10 @@ AUTOMATIC_TOKEN_NAME = "demo errands and missions (automatic)"
 HELD_RETRY_S = 10.0
 
 
-def automatic_token(base_url: str, operator_token: str, timeout_s: float = 10.0) -> str:
-    """Issue the demo loops' ``service`` token through the API (revoking the previous run's): they are
-    automatic clients, refused while an operator holds their robot or drone. Raises ``httpx.HTTPError``."""
+def issue_tokens(base_url: str, operator_token: str, wanted: Mapping[str, str], timeout_s: float = 10.0
+                 ) -> dict[str, str]:
+    """Issue one token per ``name -> role`` of ``wanted`` through the API, revoking the tokens of those names
+    not yet revoked (the previous run's); the secrets by name. Raises ``httpx.HTTPError``."""
     import httpx
 
     with httpx.Client(base_url=base_url, headers={"Authorization": f"Bearer {operator_token}"},
@@ -32,11 +37,97 @@ def automatic_token(base_url: str, operator_token: str, timeout_s: float = 10.0)
         old = http.get("/api/v1/tokens")
         old.raise_for_status()
         for t in old.json():
-            if t["name"] == AUTOMATIC_TOKEN_NAME and not t["revoked"]:
+            if t["name"] in wanted and not t["revoked"]:
                 http.delete(f"/api/v1/tokens/{t['token_id']}").raise_for_status()
-        r = http.post("/api/v1/tokens", json={"name": AUTOMATIC_TOKEN_NAME, "role": "service"})
-        r.raise_for_status()
-        return str(r.json()["token"])
+        out = {}
+        for name, role in wanted.items():
+            r = http.post("/api/v1/tokens", json={"name": name, "role": role})
+            r.raise_for_status()
+            out[name] = str(r.json()["token"])
+        return out
+
+
+def automatic_token(base_url: str, operator_token: str, timeout_s: float = 10.0) -> str:
+    """Issue the demo loops' ``service`` token through the API (revoking the previous run's): they are
+    automatic clients, refused while an operator holds their robot or drone. Raises ``httpx.HTTPError``."""
+    return issue_tokens(base_url, operator_token, {AUTOMATIC_TOKEN_NAME: "service"}, timeout_s)[
+        AUTOMATIC_TOKEN_NAME]
+
+
+#: the names of the page tokens ``cloudnav up`` issues (the receivers' and tablets' are the device names the
+#: Courier API binds: ``courier-receiver:<person id>``, ``courier-tablet:<robot id>``)
+KIOSK_TOKEN_NAME = "courier-kiosk (cloudnav up)"
+GUIDE_TOKEN_NAME = "virgil-guide (cloudnav up)"
+SCREEN_TOKEN_NAME = "virgil-screen (cloudnav up)"
+
+
+@dataclass(frozen=True)
+class ServicePages:
+    """What the Courier and Virgil pages of one ``cloudnav up`` are for: the Courier robots (one tablet
+    each), the directory's person whose receiver app is printed (None: none), the Virgil robot (None:
+    none)."""
+
+    courier_robot_ids: tuple[str, ...] = ()
+    receiver_id: str | None = None
+    receiver_name: str = ""
+    virgil_robot_id: str | None = None
+
+    def tokens_wanted(self) -> dict[str, str]:
+        """Token name -> role, one per page (the guide is the person in charge of the robot: operator)."""
+        from app.api.routes.courier import RECEIVER_PREFIX, TABLET_PREFIX
+
+        wanted = {KIOSK_TOKEN_NAME: "service"}
+        if self.receiver_id is not None:
+            wanted[RECEIVER_PREFIX + self.receiver_id] = "service"
+        for rid in self.courier_robot_ids:
+            wanted[TABLET_PREFIX + rid] = "service"
+        if self.virgil_robot_id is not None:
+            wanted[GUIDE_TOKEN_NAME] = "operator"
+            wanted[SCREEN_TOKEN_NAME] = "service"
+        return wanted
+
+
+def page_lines(base_url: str, pages: ServicePages, secrets: Mapping[str, str]) -> list[str]:
+    """One line per page, its token (``secrets``: by name, as :func:`issue_tokens` returns them) in the
+    address's fragment, after the page's own parameters.
+
+    >>> page_lines("http://h", ServicePages(), {KIOSK_TOKEN_NAME: "cn_k"})   # degenerate: no robot, no person
+    ['  courier kiosk:    http://h/courier/kiosk/#token=cn_k  (the reception: register a visitor)']
+    """
+    from urllib.parse import quote
+
+    from app.api.routes.courier import RECEIVER_PREFIX, TABLET_PREFIX
+
+    def url(page: str, token_name: str, **params: str) -> str:
+        pairs = (*params.items(), ("token", secrets[token_name]))
+        frag = "&".join(f"{k}={quote(v, safe='')}" for k, v in pairs)
+        return f"{base_url}/{page}/#{frag}"
+
+    out = [f"  courier kiosk:    {url('courier/kiosk', KIOSK_TOKEN_NAME)}"
+           "  (the reception: register a visitor)"]
+    pid = pages.receiver_id
+    if pid is not None:
+        who = f"{pages.receiver_name} ({pid})" if pages.receiver_name else pid
+        out.append(f"  courier receiver: {url('courier/receiver', RECEIVER_PREFIX + pid, receiver=pid)}"
+                   f"  (the phone of {who}: accept or decline)")
+    for rid in pages.courier_robot_ids:
+        out.append(f"  courier tablet:   {url('courier/tablet', TABLET_PREFIX + rid, robot=rid)}"
+                   f"  (on {rid}: Start, Pause, Resume, Home)")
+    if pages.virgil_robot_id is not None:
+        vid = pages.virgil_robot_id
+        out.append(f"  virgil guide:     {url('virgil/guide', GUIDE_TOKEN_NAME, robot=vid)}"
+                   f"  (drive {vid} in the museum: an operator token)")
+        out.append(f"  virgil screen:    {url('virgil/screen', SCREEN_TOKEN_NAME, robot=vid)}"
+                   f"  (the wide screen: {vid}'s camera and the guide's items)")
+    return out
+
+
+def service_pages(base_url: str, operator_token: str, pages: ServicePages, timeout_s: float = 10.0
+                  ) -> list[str]:
+    """Issue the pages' tokens through the API (the previous run's revoked) and return the lines to print.
+    Raises ``httpx.HTTPError``."""
+    secrets = issue_tokens(base_url, operator_token, pages.tokens_wanted(), timeout_s)
+    return page_lines(base_url, pages, secrets)
 
 
 def held_by_operator(r: object) -> str | None:
