@@ -25,7 +25,7 @@ from scipy.ndimage import distance_transform_edt, label
 
 from sim.robot.base import DiffDriveBase, DiffDriveLimits, Pose2D
 from sim.robot.lidar import LaserScan, Lidar, LidarConfig
-from sim.robot.maps import CellClass, OccupancyGrid, load_map
+from sim.robot.maps import CellClass, OccupancyGrid, load_map, with_obstacles
 from sim.robot.people import PedestrianReplay, PeopleState, RigidTransform2D, load_pedestrians
 from sim.robot.social_force import SocialForceCrowd
 from sim.robot.world import RobotObservation, RobotWorld
@@ -86,19 +86,23 @@ class WorldDriver:
         World seconds per wall second (1.0: real time).
     battery_drain_pct_per_h : float
         Battery drain while moving.
+    battery_pct : float
+        The battery at start (%, 0-100; ``cloudnav agent robot --battery``: a robot docked low).
     autostart : bool
         Start the physics thread at once (False: call :meth:`step` yourself, e.g. in tests).
     """
 
     def __init__(self, world: RobotWorld, speedup: float = 1.0, battery_drain_pct_per_h: float = 20.0,
-                 autostart: bool = True) -> None:
+                 autostart: bool = True, battery_pct: float = 100.0) -> None:
         if not speedup > 0.0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
+        if not 0.0 <= battery_pct <= 100.0:
+            raise ValueError(f"battery_pct must be in [0, 100], got {battery_pct}")
         self.world = world
         self.speedup = float(speedup)
         self._lock = threading.Lock()
         self._cmd = (0.0, 0.0)
-        self._battery = 100.0
+        self._battery = float(battery_pct)
         self._drain_per_s = battery_drain_pct_per_h / 3600.0
         self._obs: RobotObservation = world.observe()
         self.collisions = 0
@@ -274,15 +278,17 @@ class WanderingCrowd(SocialForceCrowd):
 
 def build_world(map_yaml: str | Path, pose: Pose2D, people: str = "none", seed: int = 0,
                 data_dir: str | Path | None = None, robot_radius_m: float = 0.25,
-                lidar: LidarConfig = LidarConfig(range_max_m=5.5), dt_s: float = 0.1) -> RobotWorld:
+                lidar: LidarConfig = LidarConfig(range_max_m=5.5), dt_s: float = 0.1,
+                obstacles_m: list[tuple[float, float, float, float]] | None = None) -> RobotWorld:
     """The world of ``cloudnav agent robot --sim --map ... --people ...``.
 
     ``people``: ``none``; ``social:<n>`` n social-force people starting at least 1.5 m from the robot and
     walking from one random free place to the next (:class:`WanderingCrowd`); ``replay:<scene>`` a scene
     of :data:`REPLAY_SCENES` whose data centre is placed on
     the robot's free region centre (``data_dir`` is the pedestrians folder of the data sets).
+    ``obstacles_m``: map-frame rectangles ``(x0, y0, x1, y1)`` added to the map as walls (a closed door).
     """
-    grid = load_map(map_yaml)
+    grid = with_obstacles(load_map(map_yaml), list(obstacles_m or []))
     rng = np.random.default_rng(seed)
     crowd: SocialForceCrowd | PedestrianReplay | None = None
     kind, _, arg = people.partition(":")

@@ -45,6 +45,7 @@ __all__ = [
     "grid_from_image",
     "grid_from_rectangles",
     "load_map",
+    "with_obstacles",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -267,3 +268,30 @@ def load_map(yaml_path: str | Path) -> OccupancyGrid:
     """
     path = Path(yaml_path)
     return _from_ros(read_map_server(path.read_text(), lambda name: (path.parent / name).read_bytes()))
+
+
+def with_obstacles(grid: OccupancyGrid, rectangles_m: list[tuple[float, float, float, float]]
+                   ) -> OccupancyGrid:
+    """The grid with the axis-aligned map-frame rectangles ``(x0, y0, x1, y1)`` (metres) made occupied: a
+    closed door, a box left in a corridor (``cloudnav agent robot --obstacle``). A cell is occupied when its
+    centre lies in a rectangle; the rest of the grid is unchanged (a new grid, the old one untouched).
+
+    Examples
+    --------
+    >>> g = grid_from_rectangles(1.0, 1.0, 0.25, [])
+    >>> int(with_obstacles(g, [(0.0, 0.0, 0.5, 0.5)]).occupied.sum()), int(g.occupied.sum())
+    (4, 0)
+    >>> int(with_obstacles(g, []).occupied.sum())          # degenerate: nothing added
+    0
+    """
+    if not rectangles_m:
+        return grid
+    rows, cols = grid.shape
+    rr, cc = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    xs, ys = grid.cell_to_world(rr, cc)
+    add = np.zeros(grid.shape, dtype=bool)
+    for x0, y0, x1, y1 in rectangles_m:
+        add |= (xs >= min(x0, x1)) & (xs <= max(x0, x1)) & (ys >= min(y0, y1)) & (ys <= max(y0, y1))
+    occ = grid.occupied | add
+    occupancy = None if grid.occupancy is None else np.where(add, 1.0, grid.occupancy)
+    return OccupancyGrid(occ, grid.free & ~add, grid.resolution_m, grid.origin, occupancy)

@@ -106,3 +106,21 @@ def test_social_people_keep_walking_from_place_to_place(datasets: Path) -> None:
     assert (crowd.goals_reached >= 2).all(), crowd.goals_reached
     # every goal handed out is a free place of the map
     assert (w.grid.classify(crowd.goals[:, 0], crowd.goals[:, 1]) == CellClass.FREE).all(), crowd.goals
+
+
+def test_obstacles_close_a_room_and_the_battery_starts_where_asked(datasets: Path) -> None:
+    """The hooks of ``cloudnav agent robot --obstacle / --battery`` (the Courier scenarios: a closed door, a
+    robot docked low): the walls are in the world the lidar sees, the rest of the map is unchanged."""
+    office = datasets / "maps" / "g4s_office" / "g4s_y2.yaml"
+    walls = [(3.3, 7.6, 4.7, 7.75), (3.3, 8.65, 4.7, 8.8), (3.3, 7.6, 3.45, 8.8), (4.55, 7.6, 4.7, 8.8)]
+    plain = build_world(office, Pose2D(0.5, 7.3, 0.0))
+    closed = build_world(office, Pose2D(0.5, 7.3, 0.0), obstacles_m=walls)
+    assert int(plain.grid.classify(4.0, 7.68)) == CellClass.FREE
+    assert int(closed.grid.classify(4.0, 7.68)) == CellClass.OCCUPIED
+    assert int(closed.grid.classify(4.0, 8.2)) == CellClass.FREE  # the office inside stays free
+    added = closed.grid.occupied & ~plain.grid.occupied
+    assert 0 < int(added.sum()) <= int(1.4 * 0.15 * 4 / 0.05**2) + 200
+    d = WorldDriver(closed, autostart=False, battery_pct=15.0)
+    assert d.read().battery_pct == 15.0
+    with pytest.raises(ValueError, match="battery_pct"):
+        WorldDriver(closed, autostart=False, battery_pct=120.0)
