@@ -14,7 +14,8 @@ Robot service (Fig. 9.7)::
       |                                                      paused -home / time-out-> returning
       +-- docked <-docked- docking <-reached (pre-dock pose)- returning  (assign: -> going_to_ready)
     moving (going_to_ready, escorting, returning) -no_path / recovering-> recovery
-    recovery -nav_ok-> back; -no_path-> paused (+ alert receiver); -stuck / time-out-> blocked (+ alert)
+    recovery -nav_ok-> back; -no_path-> paused (+ alert receiver; on the way to the reception: the visit is
+      requeued, returning); -stuck / time-out-> blocked (+ alert)
     any -link bad-> unavailable (robot stops) -link ok-> back;  docked -battery low-> unavailable
     unavailable(battery) -battery >= threshold + hysteresis-> docked;  blocked -reset (operator)-> returning
     unavailable(link) with a visit -time-out-> the visit fails, home once the link is back
@@ -330,6 +331,10 @@ ROBOT_TRANSITIONS: tuple[Transition, ...] = (
     Transition(R.RECOVERY, "reached", R.ARRIVED, "resume_escort", ("visit_arrived",)),
     Transition(R.RECOVERY, "reached", R.READY, "resume_ready", ("notify_ready",)),
     Transition(R.RECOVERY, "reached", R.DOCKING, "resume_returning", ("dock",)),
+    # no path to the reception: no visitor is with the robot (nobody to pause for, no office to speak of):
+    # the visit goes back to the dispatcher (another robot, or this one from the dock) and the robot goes home
+    Transition(R.RECOVERY, "no_path", R.RETURNING, "resume_ready",
+               ("requeue_visit", "alert_no_path_ready", "goto_dock")),
     Transition(R.RECOVERY, "no_path", R.PAUSED, "always", ("stop", "alert_no_path")),
     Transition(R.RECOVERY, "stuck", R.BLOCKED, "always", ("stop", "why_stuck", "alert_blocked")),
     Transition(R.RECOVERY, TIMEOUT, R.BLOCKED, "always", ("stop", "why_recovery", "alert_blocked")),
@@ -395,6 +400,10 @@ def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
     if name == "alert_no_path":
         return new, [Action("alert", {"to": "receiver", "message": "the robot cannot reach your office "
                                       "(no path): please come to meet your visitor"})] if old.visit_id else []
+    if name == "alert_no_path_ready":
+        return new, [Action("alert", {"to": "operator", "message": f"{old.robot_id} cannot reach the "
+                                      "reception (no path): its visit goes back to the queue, it returns to "
+                                      "its dock"})]
     if name == "take_visit":
         return replace(new, visit_id=str(e.data["visit_id"]), office=_pose(e.data["office"]), resume=None), []
     if name == "goto_ready":

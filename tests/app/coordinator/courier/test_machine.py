@@ -241,6 +241,24 @@ def test_no_path_goes_through_recovery_to_pause_and_alerts_the_receiver():
     assert s.state is R.RETURNING and acts[0].params["event"] == "cancelled"
 
 
+def test_no_path_to_the_reception_gives_the_visit_back_and_goes_home_without_alerting_the_receiver():
+    """Found by the two-robot scenario (tests/integration/test_courier_scenarios.py): the robot coming from
+    dock-2 lost its path to the ready pose; it paused (nobody aboard to resume it), told the receiver "the
+    robot cannot reach your office" and the visit was cancelled "paused too long". Now the visit is requeued
+    for the dispatcher and the robot returns to its dock; only the operator is alerted."""
+    s = svc(R.GOING_TO_READY, goal=READY)
+    s, acts = step(s, Ev("no_path"), CTX, 101.0)
+    assert s.state is R.RECOVERY and s.resume is R.GOING_TO_READY and kinds(acts) == ["goto"]
+    s, acts = step(s, Ev("no_path"), CTX, 105.0)
+    assert s.state is R.RETURNING and s.visit_id is None and s.goal == PRE
+    assert [(a.kind, a.params.get("event") or a.params.get("to")) for a in acts] == [
+        ("visit", "requeue"), ("alert", "operator"), ("goto", None)]
+    assert acts[2].params["pose"] == PRE
+    v = Visit("v1", "Ada", "p1", False, VisitState.WAITING_FOR_ROBOT, 90.0, 90.0, robot_id="robot-1")
+    v2, _ = step_visit(v, Ev("requeue", acts[0].params), CFG, 105.0)
+    assert v2.state is V.WAITING_FOR_ROBOT and v2.robot_id is None  # the dispatcher assigns it again
+
+
 def test_recovery_back_to_moving_and_stuck_is_blocked_until_reset():
     s, _ = step(svc(R.RETURNING, visit_id=None, goal=PRE), Ev("recovering"), CTX, 101.0)
     assert s.state is R.RECOVERY
