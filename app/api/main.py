@@ -162,7 +162,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = store
         app.state.fleet = fleet_service
         app.state.celery = create_celery(settings)
-        app.state.metrics = Metrics(fleet_service)
+        app.state.metrics = Metrics(fleet_service, store)
         log.info("CloudNav API ready (store %s)", store.engine.dialect.name)
         try:
             yield  # the routers' lifespans run inside this one

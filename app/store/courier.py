@@ -253,6 +253,26 @@ class CourierStore:
         with self._sessions.begin() as s:
             return [_event(r) for r in s.scalars(q.order_by(CourierEventRow.seq).limit(limit))]
 
+    def first_event_times(self, names: Iterable[str], since_unix_s: float = 0.0
+                          ) -> dict[str, dict[str, float]]:
+        """When each event of ``names`` first happened to each visit registered since ``since_unix_s``:
+        visit id -> event name -> Unix s (one grouped query; the service metrics' milestones)."""
+        q = (select(CourierEventRow.visit_id, CourierEventRow.name, func.min(CourierEventRow.t_unix_s))
+             .join(VisitRow, VisitRow.visit_id == CourierEventRow.visit_id)
+             .where(VisitRow.created_unix_s >= since_unix_s, CourierEventRow.name.in_(list(names)))
+             .group_by(CourierEventRow.visit_id, CourierEventRow.name))
+        out: dict[str, dict[str, float]] = {}
+        with self._sessions.begin() as s:
+            for vid, name, t in s.execute(q):
+                out.setdefault(str(vid), {})[str(name)] = float(t)
+        return out
+
+    def list_visits_since(self, since_unix_s: float) -> list[VisitRecord]:
+        """Every visit registered since ``since_unix_s``, oldest first."""
+        q = select(VisitRow).where(VisitRow.created_unix_s >= since_unix_s).order_by(VisitRow.created_unix_s)
+        with self._sessions.begin() as s:
+            return [_visit(r) for r in s.scalars(q)]
+
     def last_seq(self) -> int:
         with self._sessions.begin() as s:
             return int(s.scalar(select(func.max(CourierEventRow.seq))) or 0)

@@ -42,10 +42,12 @@ from app.api.audit import audited
 from app.api.auth import Principal, Role
 from app.api.deps import WS_NOT_FOUND, Commander, Reader, StoreDep, StreamReader, require
 from app.api.errors import ApiError, error_responses
+from app.api.metrics import read_courier_metrics
 from app.api.routes import robot_nav
 from app.api.schemas.courier import (
     CourierDirectoryPublic,
     CourierEventPublic,
+    CourierMetricsPublic,
     CourierRobotPublic,
     VisitCreate,
     VisitPublic,
@@ -225,6 +227,15 @@ for _name, _fn, _summary in (
     router.post(f"/visits/{{visit_id}}/{_name}", response_model=VisitPublic,
                 responses=error_responses(401, 403, 404, 409, 422, 503), summary=_summary)(
         _visit_action(_name, _fn))
+
+
+# ------------------------------------------------------------------------------------------- metrics
+@router.get("/metrics", response_model=CourierMetricsPublic, responses=error_responses(401, 422, 503),
+            summary="The service's metrics since a time: visits, waiting and escort times, failures by "
+                    "reason, the robots' states (the dashboard's Services panel)")
+def get_metrics(manager: Manager, _: Reader,
+                since_unix_s: float = Query(default=0.0, ge=0, le=1e11)) -> dict[str, Any]:
+    return {"since_unix_s": since_unix_s, **read_courier_metrics(manager.store, since_unix_s).public()}
 
 
 # ------------------------------------------------------------------------------------------- robots

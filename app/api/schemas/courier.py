@@ -9,7 +9,8 @@ from pydantic import Field
 
 from app.api.schemas.common import CreateModel, PublicModel
 
-__all__ = ["CourierDirectoryPublic", "CourierEventPublic", "CourierRobotPublic", "VisitCreate", "VisitPublic"]
+__all__ = ["CourierDirectoryPublic", "CourierEventPublic", "CourierMetricsPublic", "CourierRobotPublic",
+           "VisitCreate", "VisitPublic"]
 
 
 class VisitCreate(CreateModel):
@@ -111,3 +112,30 @@ class CourierEventPublic(PublicModel):
     receiver_id: str | None
     audience: str = Field(description="who it is for: all, kiosk, receiver, tablet, operator")
     data: dict[str, Any]
+
+
+class DurationPublic(PublicModel):
+    count: int = Field(description="visits that reached this milestone")
+    mean_s: float | None = Field(description="their mean (s); null when none")
+
+
+class RobotStatePublic(PublicModel):
+    robot_id: str
+    state: str
+
+
+class CourierMetricsPublic(PublicModel):
+    """The service metrics of the visits registered since ``since_unix_s`` (issue 11), from the store."""
+
+    since_unix_s: float
+    visits: int = Field(description="visits registered")
+    open: int = Field(description="visits not ended yet")
+    by_outcome: dict[str, int] = Field(description="ended visits: arrived, accepted (walked alone), "
+                                                   "declined, no_answer, cancelled, failed")
+    failures: dict[str, int] = Field(description="no_answer, cancelled and failed visits by reason: "
+                                                 "no_robot, no_answer, robot_blocked, robot_link, "
+                                                 "paused_too_long, ...")
+    wait_ready: DurationPublic = Field(description="registration -> the robot waiting at the ready pose")
+    wait_start: DurationPublic = Field(description="registration -> Start pressed on the tablet")
+    escort: DurationPublic = Field(description="Start -> arrived at the office")
+    robots: list[RobotStatePublic] = Field(description="each Courier robot's service state")
