@@ -277,5 +277,55 @@ $("map").addEventListener("click", (e) => {
   if (best) select(best);
 });
 
-boot(connect);
+// ---------------------------------------------------------------- services
+// The Courier service today (since local midnight): visits, mean waiting and escort times, failures by
+// reason and the robots' states, from GET /api/v1/courier/metrics (computed from the store), every 10 s.
+const SERVICES_PERIOD_MS = 10_000;
+let servicesTimer = null;
+
+function duration(d) {
+  if (!d || d.mean_s == null) return "–";
+  const t = d.mean_s < 90 ? `${d.mean_s.toFixed(0)} s` : `${(d.mean_s / 60).toFixed(1)} min`;
+  return `${t} (${d.count} visit${d.count === 1 ? "" : "s"})`;
+}
+
+function counts(obj) {
+  const parts = Object.entries(obj).filter(([, n]) => n > 0).sort((a, b) => b[1] - a[1]);
+  return parts.length ? parts.map(([k, n]) => `${k.replaceAll("_", " ")} ${n}`).join(", ") : "none";
+}
+
+function renderServices(m) {
+  const ended = Object.values(m.by_outcome).reduce((a, b) => a + b, 0);
+  setText($("svc-visits"), `${m.visits} (${ended} ended, ${m.open} open)`);
+  $("svc-visits").dataset.visits = String(m.visits);
+  setText($("svc-wait-ready"), duration(m.wait_ready));
+  setText($("svc-wait-start"), duration(m.wait_start));
+  setText($("svc-escort"), duration(m.escort));
+  setText($("svc-failures"), counts(m.failures));
+  setText($("svc-robots"), m.robots.length ? m.robots.map((r) => `${r.robot_id}: ${r.state.replaceAll("_", " ")}`).join(", ") : "none");
+}
+
+async function refreshServices() {
+  const midnight = new Date(); midnight.setHours(0, 0, 0, 0);
+  try {
+    const r = await api(`/api/v1/courier/metrics?since_unix_s=${Math.floor(midnight.getTime() / 1000)}`);
+    const body = await r.json();
+    if (r.ok) {
+      renderServices(body);
+      setText($("svc-state"), `Courier: updated ${new Date().toLocaleTimeString()}`);
+    } else {
+      setText($("svc-state"), `Courier: ${r.status} ${detail(body)}`);
+    }
+  } catch (e) {
+    setText($("svc-state"), `Courier: ${e.message || e}`);
+  }
+}
+
+function startServices() {
+  clearInterval(servicesTimer);
+  refreshServices();
+  servicesTimer = setInterval(refreshServices, SERVICES_PERIOD_MS);
+}
+
+boot(() => { connect(); startServices(); });
 requestAnimationFrame(draw);
