@@ -10,6 +10,10 @@ back, the service takes a returning robot for the next visit), with short time-o
   the corridor to Room 1.02, and ``robot-low`` docked at dock-2 with its battery at 15 % (below the 20 %
   threshold): Start never pressed, paused never resumed, declined, no answer, the low battery, people and
   obstacles, an API restart mid-escort.
+* ``TestTwoRobots``: a directory variant whose second dock is near the reception (``DOCK_NEAR``: the carried
+  dock-2, at (1.9, 0.8), could not reach the ready pose in these runs: the navigator kept answering no path),
+  ``robot-near`` there (1.1 m from the ready pose) with Room 1.01 closed in its world (walls around the
+  office: ``--obstacle``), ``robot-a`` at dock-1 (1.6 m): two visitors at once, the closed door.
 
 The states are read from GET /api/v1/courier/events (one sequence for the whole service).
 """
@@ -44,9 +48,12 @@ FIGURES: dict[str, str] = {}
 
 
 @contextmanager
-def _system(root, redis_url, datasets, robots: list[tuple[str, tuple[float, float, float], list[str]]]
-            ) -> Iterator[System]:
+def _system(root, redis_url, datasets, robots: list[tuple[str, tuple[float, float, float], list[str]]],
+            directory: dict | None = None) -> Iterator[System]:
     s = System(root, redis_url)
+    if directory is not None:
+        root.joinpath("directory.json").write_text(json.dumps(directory))
+        s.env["CLOUDNAV_COURIER_DIRECTORY"] = str(root / "directory.json")
     s.env.update({
         "CLOUDNAV_COURIER_ARRIVED_DWELL_S": "1", "CLOUDNAV_COURIER_START_S": str(START_S),
         "CLOUDNAV_COURIER_PAUSED_S": str(PAUSED_S), "CLOUDNAV_COURIER_ANSWER_S": str(ANSWER_S),
@@ -335,3 +342,93 @@ class TestOneRobot:
                                                  f"arrived {d:.2f} m from the office, docked {t_dock:.0f} s "
                                                  "later; "
                                                  f"states {' > '.join(st[st.index('escorting'):])}")
+
+
+# ============================================================================================== two robots
+DOCK_NEAR = (0.5, 6.2, 0.0)  # 1.1 m south of the ready pose, its pre-dock pose (1.3, 6.2) free
+
+
+@pytest.fixture(scope="class")
+def two(tmp_path_factory, redis_url, datasets):
+    d = json.loads((datasets / "courier" / "directory.json").read_text())
+    d["docks"] = [{"id": "dock-1", "pose": {"x_m": DOCK1[0], "y_m": DOCK1[1], "theta_rad": 0.0},
+                   "robot_id": "robot-a"},
+                  {"id": "dock-near", "pose": {"x_m": DOCK_NEAR[0], "y_m": DOCK_NEAR[1], "theta_rad": 0.0},
+                   "robot_id": "robot-near"}]
+    with _system(tmp_path_factory.mktemp("courier2"), redis_url, datasets, [
+        ("robot-a", DOCK1, ["--people=none"]),
+        ("robot-near", DOCK_NEAR, ["--people=none", *(f"--obstacle={r}" for r in ROOM_101_CLOSED)]),
+    ], directory=d) as s:
+        for rid in ("robot-a", "robot-near"):
+            wait_until(lambda rid=rid: robot(s, rid).get("state") == "docked" and robot(s, rid)["available"],
+                       30, 0.25, f"{rid} docked")
+        yield s
+
+
+class TestTwoRobots:
+    def test_two_visitors_at_once_both_escorted_nearest_first(self, two):
+        s = two
+        with explained(s):
+            seq = last_seq(s)
+            t0 = time.monotonic()
+            v1 = new_visit(s, BRUNO[0], "First")
+            v2 = new_visit(s, CHIARA[0], "Second")
+            wait_until(lambda: visit(s, v1)["robot_id"] and visit(s, v2)["robot_id"], 10, 0.2,
+                       "both assigned")
+            assert visit(s, v1)["robot_id"] == "robot-near"  # 1.1 m from the ready pose; robot-a 1.6 m
+            assert visit(s, v2)["robot_id"] == "robot-a"
+            offices = {"robot-near": (v1, BRUNO[1]), "robot-a": (v2, CHIARA[1])}
+            started: dict[str, float] = {}
+            arrived: dict[str, float] = {}
+            dists: dict[str, float] = {}
+            deadline = time.monotonic() + 200
+            while len(arrived) < 2:
+                assert time.monotonic() < deadline, f"started {started}, arrived {arrived}"
+                for rid, (vid, office) in offices.items():
+                    if rid not in started and robot(s, rid).get("state") == "ready":
+                        r = s.http.post(f"/api/v1/courier/robots/{rid}/start")
+                        assert r.json()["state"] == "escorting", r.text
+                        started[rid] = time.monotonic() - t0
+                    if rid not in arrived and visit(s, vid)["state"] == "arrived":
+                        arrived[rid] = time.monotonic() - t0
+                        dists[rid] = distance(s, rid, office)
+                time.sleep(0.25)
+            assert max(dists.values()) < 0.8, dists
+            for rid in offices:
+                st = story(s, rid, seq)
+                assert st[0] == "going_to_ready" and "blocked" not in st and "paused" not in st, st
+                i = st.index("ready")
+                assert st[i:i + 3] == ["ready", "escorting", "arrived"], st
+            FIGURES["two visitors, two robots"] = (
+                f"robot-near (1.1 m) took visit 1, robot-a (1.6 m) visit 2; Start at "
+                f"{started['robot-near']:.0f} / {started['robot-a']:.0f} s, arrived at "
+                f"{arrived['robot-near']:.0f} / {arrived['robot-a']:.0f} s "
+                f"({dists['robot-near']:.2f} / {dists['robot-a']:.2f} m from the offices)")
+
+    def test_the_office_door_closed_recovery_pause_alert_home(self, two):
+        """§9.2.3 scenario 3: Room 1.01 is walled in in robot-near's world; robot-near is the nearest."""
+        s = two
+        rid = "robot-near"
+        with explained(s):
+            wait_until(lambda: robot(s, rid).get("state") == "docked", 120, 0.25, f"{rid} docked")
+            seq = last_seq(s)
+            vid, _ = escort_to_ready(s, rid, ADA[0])
+            t0 = time.monotonic()
+            assert s.http.post(f"/api/v1/courier/robots/{rid}/start").json()["state"] == "escorting"
+            wait_state(s, rid, "paused", 60)
+            t_pause = time.monotonic() - t0
+            alerts = [e for e in events(s, seq)
+                      if e["name"] == "courier.alert" and e["audience"] == "receiver"]
+            assert alerts and alerts[0]["receiver_id"] == ADA[0] and "no path" in alerts[0]["message"], alerts
+            assert visit(s, vid)["state"] == "escorting"  # the visitor waits with the robot for the receiver
+            wait_until(lambda: visit(s, vid)["state"] == "cancelled", PAUSED_S + 15, 0.25, "visit cancelled")
+            t_dock = docked_again(s, rid, DOCK_NEAR, 90)
+            st = story(s, rid, seq)
+            raw = [e["name"] for e in events(s, seq) if e["robot_id"] == rid]
+            assert "robot.recovery" in raw, raw
+            assert raw.index("robot.recovery") < raw.index("robot.paused"), raw
+            assert st[st.index("escorting"):] == ["escorting", "paused", "returning", "docking",
+                                                  "docked"], st
+            FIGURES["3 door closed"] = (f"escorting -> recovery -> paused in {t_pause:.0f} s, receiver "
+                                        f"alerted ('{alerts[0]['message']}'), home after {PAUSED_S:.0f} s, "
+                                        f"docked {t_dock:.0f} s later")
