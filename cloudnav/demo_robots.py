@@ -194,17 +194,3 @@ def run_errands(
                 if done or time.monotonic() - sent > per_goal_timeout_s:
                     break
             k += 1
-
-
-def start_errands_in_background(base_url: str, token: str, robot_ids: Sequence[str]) -> threading.Event:
-    """One daemon thread per robot; returns the event that stops them."""
-    stop = threading.Event()
-    for j, rid in enumerate(robot_ids):
-        threading.Thread(
-            target=run_errands,
-            args=(base_url, token, rid),
-            kwargs={"stop": stop, "first": j + 1},
-            name=f"errands-{rid}",
-            daemon=True,
-        ).start()
-    return stop
