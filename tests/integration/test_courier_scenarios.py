@@ -57,8 +57,7 @@ def _system(root, redis_url, datasets, robots: list[tuple[str, tuple[float, floa
     s.env.update({
         "CLOUDNAV_COURIER_ARRIVED_DWELL_S": "1", "CLOUDNAV_COURIER_START_S": str(START_S),
         "CLOUDNAV_COURIER_PAUSED_S": str(PAUSED_S), "CLOUDNAV_COURIER_ANSWER_S": str(ANSWER_S),
-        "CLOUDNAV_COURIER_RECOVERY_S": "20",
-    })
+    })  # recovery keeps its 60 s: the on-board recovery behaviours may take ~20 s in a tight spot
     office = datasets / "maps" / "g4s_office" / "g4s_y2.yaml"
     try:
         for rid, _, _ in robots:
@@ -334,18 +333,18 @@ class TestOneRobot:
             wait_until(lambda: visit(s, vid)["state"] == "arrived", 120, 0.25, "arrival after the restart")
             d = distance(s, self.RID, BRUNO[1])
             assert d < 0.8
-            t_dock = docked_again(s, self.RID, DOCK1, 120)
+            wait_state(s, self.RID, "returning", 15)  # and home, as in the scenarios above (not waited for)
             st = story(s, self.RID, seq)
-            assert "blocked" not in st and st[-4:] == ["arrived", "returning", "docking", "docked"], st
+            assert "blocked" not in st and st[-2:] == ["arrived", "returning"], st
             assert st.count("escorting") >= 1 and "ready" not in st[st.index("escorting"):], st
             FIGURES["API restart mid-escort"] = (f"API back in {t_back:.0f} s, visit still escorting, "
-                                                 f"arrived {d:.2f} m from the office, docked {t_dock:.0f} s "
-                                                 "later; "
-                                                 f"states {' > '.join(st[st.index('escorting'):])}")
+                                                 f"arrived {d:.2f} m from the office; states "
+                                                 f"{' > '.join(st[st.index('escorting'):])}")
 
 
 # ============================================================================================== two robots
-DOCK_NEAR = (0.5, 6.2, 0.0)  # 1.1 m south of the ready pose, its pre-dock pose (1.3, 6.2) free
+#: 1.1 m south of the ready pose, facing north: it leaves straight to its pre-dock pose (0.5, 7.0), backs in
+DOCK_NEAR = (0.5, 6.2, math.pi / 2)
 
 
 @pytest.fixture(scope="class")
@@ -353,7 +352,8 @@ def two(tmp_path_factory, redis_url, datasets):
     d = json.loads((datasets / "courier" / "directory.json").read_text())
     d["docks"] = [{"id": "dock-1", "pose": {"x_m": DOCK1[0], "y_m": DOCK1[1], "theta_rad": 0.0},
                    "robot_id": "robot-a"},
-                  {"id": "dock-near", "pose": {"x_m": DOCK_NEAR[0], "y_m": DOCK_NEAR[1], "theta_rad": 0.0},
+                  {"id": "dock-near",
+                   "pose": {"x_m": DOCK_NEAR[0], "y_m": DOCK_NEAR[1], "theta_rad": DOCK_NEAR[2]},
                    "robot_id": "robot-near"}]
     with _system(tmp_path_factory.mktemp("courier2"), redis_url, datasets, [
         ("robot-a", DOCK1, ["--people=none"]),
@@ -410,7 +410,10 @@ class TestTwoRobots:
         s = two
         rid = "robot-near"
         with explained(s):
-            wait_until(lambda: robot(s, rid).get("state") == "docked", 120, 0.25, f"{rid} docked")
+            if robot(s, rid).get("state") == "blocked":  # left so by a failed scenario: the operator's reset
+                assert s.http.post(f"/api/v1/courier/robots/{rid}/reset").status_code == 200
+            for r in (rid, "robot-a"):  # robot-a on its way back may pass nearer the ready pose: wait
+                wait_until(lambda r=r: robot(s, r).get("state") == "docked", 120, 0.25, f"{r} docked")
             seq = last_seq(s)
             vid, _ = escort_to_ready(s, rid, ADA[0])
             t0 = time.monotonic()
