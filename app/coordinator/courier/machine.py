@@ -14,8 +14,8 @@ Robot service (Fig. 9.7)::
       |                                                      paused -home / time-out-> returning
       +-- docked <-docked- docking <-reached (pre-dock pose)- returning  (assign: -> going_to_ready)
     moving (going_to_ready, escorting, returning) -no_path / recovering-> recovery
-    recovery -nav_ok-> back; -no_path-> paused (+ alert receiver; on the way to the reception: the visit is
-      requeued, returning); -stuck / time-out-> blocked (+ alert)
+    recovery -nav_ok-> back; -no_path (still, after no_path_grace_s)-> paused (+ alert receiver; on the way
+      to the reception: the visit is requeued, returning); -stuck / time-out-> blocked (+ alert)
     any -link bad-> unavailable (robot stops) -link ok-> back;  docked -battery low-> unavailable
     unavailable(battery) -battery >= threshold + hysteresis-> docked;  blocked -reset (operator)-> returning
     unavailable(link) with a visit -time-out-> the visit fails, home once the link is back
@@ -138,6 +138,9 @@ class Timeouts:
     start_s: float = 60.0  # ready without Start -> returning (scenario 1 of §9.2.3)
     paused_s: float = 60.0  # paused -> returning (scenario 2)
     recovery_s: float = 60.0  # recovery that does not end -> blocked
+    #: a no-path in recovery is waited out this long (the navigator retries every loop: people standing in
+    #: a doorway move on) before the robot pauses and the receiver is alerted
+    no_path_grace_s: float = 10.0
     blocked_alert_s: float = 120.0  # blocked or off the link: the visit fails, the alert repeats this often
     docking_s: float = 90.0  # docking that does not end -> blocked
     arrived_dwell_s: float = 5.0  # arrived -> returning (or the next visit)
@@ -351,6 +354,11 @@ STATE_TIMEOUTS: Mapping[RobotState, str] = MappingProxyType({
     R.DOCKING: "docking_s", R.ARRIVED: "arrived_dwell_s", R.UNAVAILABLE: "blocked_alert_s",
 })
 
+#: events a state takes only once it has lasted the given :class:`Timeouts` field (before: ignored)
+EVENT_GRACE: Mapping[tuple[RobotState, str], str] = MappingProxyType({
+    (R.RECOVERY, "no_path"): "no_path_grace_s",
+})
+
 #: states a robot may be given a visit in (idle: docked, just arrived, on its way back)
 ASSIGNABLE: frozenset[RobotState] = frozenset({R.DOCKED, R.ARRIVED, R.RETURNING})
 
@@ -497,6 +505,9 @@ def step(s: RobotService, e: Ev, ctx: Context, now: float) -> tuple[RobotService
         key = STATE_TIMEOUTS.get(s.state)
         if key is None or now - s.since_unix_s < float(getattr(ctx.config.timeouts, key)):
             return s, []
+    grace = EVENT_GRACE.get((s.state, e.name))
+    if grace is not None and now - s.since_unix_s < float(getattr(ctx.config.timeouts, grace)):
+        return s, []
     for t in ROBOT_TRANSITIONS:
         if t.source is s.state and t.event == e.name and GUARDS[t.guard](s, e, ctx):
             target = t.target if t.target is not None else (s.resume or R.DOCKED)

@@ -115,7 +115,8 @@ def config_of(settings: Settings) -> CourierConfig:
     c = settings.courier
     return CourierConfig(
         timeouts=Timeouts(receiver_answer_s=c.answer_s, start_s=c.start_s, paused_s=c.paused_s,
-                          recovery_s=c.recovery_s, blocked_alert_s=c.blocked_alert_s, docking_s=c.docking_s,
+                          recovery_s=c.recovery_s, no_path_grace_s=c.no_path_grace_s,
+                          blocked_alert_s=c.blocked_alert_s, docking_s=c.docking_s,
                           arrived_dwell_s=c.arrived_dwell_s, robot_wait_s=c.robot_wait_s),
         battery_min_pct=c.battery_min_pct, battery_hysteresis_pct=c.battery_hysteresis_pct,
         max_rtt_ms=c.max_rtt_ms, planner=c.planner)

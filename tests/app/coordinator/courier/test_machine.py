@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from app.coordinator.courier.machine import (
+    EVENT_GRACE,
     ROBOT_TRANSITIONS,
     STATE_TIMEOUTS,
     TIMEOUT,
@@ -39,7 +40,9 @@ R, V = RobotState, VisitState
 READY, DOCK, PRE = (0.5, 7.3, 0.0), (-1.1, 7.3, 0.0), (-0.3, 7.3, 0.0)
 OFFICE = (7.4, 7.3, 0.0)
 CFG = CourierConfig(timeouts=Timeouts(receiver_answer_s=30, start_s=20, paused_s=15, recovery_s=25,
-                                      blocked_alert_s=40, docking_s=35, arrived_dwell_s=3, robot_wait_s=50))
+                                      blocked_alert_s=40, docking_s=35, arrived_dwell_s=3, robot_wait_s=50,
+                                      no_path_grace_s=8))
+GRACE = CFG.timeouts.no_path_grace_s
 CTX = Context(CFG, Poses(READY, DOCK, PRE))
 
 
@@ -117,7 +120,8 @@ def _setup_for(t) -> tuple[RobotService, Ev]:
 @pytest.mark.parametrize("t", ROBOT_TRANSITIONS, ids=lambda t: f"{t.source.value}-{t.event}-{t.guard}")
 def test_every_robot_row_is_taken(t):
     s, e = _setup_for(t)
-    now = 100.0 + (getattr(CFG.timeouts, STATE_TIMEOUTS[t.source]) + 1 if t.event == TIMEOUT else 1.0)
+    wait = STATE_TIMEOUTS[t.source] if t.event == TIMEOUT else EVENT_GRACE.get((t.source, t.event))
+    now = 100.0 + (getattr(CFG.timeouts, wait) + 1 if wait else 1.0)
     new, _ = step(s, e, CTX, now)
     expected = t.target if t.target is not None else s.resume
     assert new.state is expected
@@ -235,10 +239,25 @@ def test_no_path_goes_through_recovery_to_pause_and_alerts_the_receiver():
     s = svc(R.ESCORTING, goal=OFFICE)
     s, acts = step(s, Ev("no_path"), CTX, 101.0)
     assert s.state is R.RECOVERY and s.resume is R.ESCORTING and acts[0].kind == "goto"
-    s, acts = step(s, Ev("no_path"), CTX, 105.0)
+    s, acts = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
     assert s.state is R.PAUSED and acts[1].params["to"] == "receiver"
-    s, acts = step(s, Ev("home"), CTX, 110.0)
+    s, acts = step(s, Ev("home"), CTX, 110.0 + GRACE)
     assert s.state is R.RETURNING and acts[0].params["event"] == "cancelled"
+
+
+def test_a_no_path_in_recovery_is_waited_out_for_the_grace_and_a_path_back_resumes():
+    """People standing in a doorway cut the path for a few seconds (seen in `cloudnav up` with simulated
+    people: two escorts paused and were cancelled "paused too long"): within ``no_path_grace_s`` a no-path
+    in recovery is ignored (the navigator retries every loop) and a valid path again resumes the escort."""
+    s, _ = step(svc(R.ESCORTING, goal=OFFICE), Ev("no_path"), CTX, 101.0)
+    assert s.state is R.RECOVERY
+    for t in (101.5, 103.0, 101.0 + GRACE - 0.1):
+        s2, acts = step(s, Ev("no_path"), CTX, t)
+        assert s2 == s and acts == []
+    s3, acts = step(s, Ev("nav_ok"), CTX, 101.0 + GRACE - 0.1)
+    assert s3.state is R.ESCORTING and acts == []
+    s4, _ = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
+    assert s4.state is R.PAUSED
 
 
 def test_no_path_to_the_reception_gives_the_visit_back_and_goes_home_without_alerting_the_receiver():
@@ -249,13 +268,13 @@ def test_no_path_to_the_reception_gives_the_visit_back_and_goes_home_without_ale
     s = svc(R.GOING_TO_READY, goal=READY)
     s, acts = step(s, Ev("no_path"), CTX, 101.0)
     assert s.state is R.RECOVERY and s.resume is R.GOING_TO_READY and kinds(acts) == ["goto"]
-    s, acts = step(s, Ev("no_path"), CTX, 105.0)
+    s, acts = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
     assert s.state is R.RETURNING and s.visit_id is None and s.goal == PRE
     assert [(a.kind, a.params.get("event") or a.params.get("to")) for a in acts] == [
         ("visit", "requeue"), ("alert", "operator"), ("goto", None)]
     assert acts[2].params["pose"] == PRE
     v = Visit("v1", "Ada", "p1", False, VisitState.WAITING_FOR_ROBOT, 90.0, 90.0, robot_id="robot-1")
-    v2, _ = step_visit(v, Ev("requeue", acts[0].params), CFG, 105.0)
+    v2, _ = step_visit(v, Ev("requeue", acts[0].params), CFG, 101.0 + GRACE)
     assert v2.state is V.WAITING_FOR_ROBOT and v2.robot_id is None  # the dispatcher assigns it again
 
 
