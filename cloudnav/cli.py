@@ -43,6 +43,17 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return values
 
 
+def _percent(text: str) -> float:
+    """An argparse type: a number in [0, 100] (argparse turns the ValueError into a clear error, exit 2)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not 0.0 <= v <= 100.0:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 100 (%), got {text}")
+    return v
+
+
 def _setup_logging(verbose: bool = False) -> None:
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.INFO,
@@ -640,7 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     ar.add_argument("--obstacle", action="append", default=[], metavar="X0,Y0,X1,Y1",
                     help="with --map: a rectangular wall added to the simulated world (m, map frame; "
                          "repeatable): a closed door, a box in a corridor")
-    ar.add_argument("--battery", type=float, default=100.0, help="with --map: battery at start (%%)")
+    ar.add_argument("--battery", type=_percent, default=100.0,
+                    help="with --map: battery at start (%%, 0-100)")
     ar.add_argument("--local-planner", default="pfmpepc", choices=["pfmpepc", "vfh", "follower"])
     ar.add_argument("--dock", default=None, help="dock pose x,y,theta (m, m, rad) for the dock command")
     ar.add_argument("--speedup", type=float, default=1.0, help="with --map: world seconds per wall second")
