@@ -68,7 +68,7 @@ environment variable                   setting                                  
 ``CLOUDNAV_COURIER_START_S``           ``courier.start_s``                         60
 ``CLOUDNAV_COURIER_PAUSED_S``          ``courier.paused_s``                        60
 ``CLOUDNAV_COURIER_RECOVERY_S``        ``courier.recovery_s``                      60
-``CLOUDNAV_COURIER_NO_PATH_GRACE_S``   ``courier.no_path_grace_s``                 10
+``CLOUDNAV_COURIER_NO_PATH_GRACE_S``   ``courier.no_path_grace_s``                 20
 ``CLOUDNAV_COURIER_BLOCKED_ALERT_S``   ``courier.blocked_alert_s``                 120
 ``CLOUDNAV_COURIER_DOCKING_S``         ``courier.docking_s``                       90
 ``CLOUDNAV_COURIER_ARRIVED_DWELL_S``   ``courier.arrived_dwell_s``                 5
@@ -313,7 +313,7 @@ class CourierSettings(BaseSettings):
     start_s: float = Field(default=60.0, gt=0, description="ready without Start; then back to dock")
     paused_s: float = Field(default=60.0, gt=0, description="paused; then back to dock")
     recovery_s: float = Field(default=60.0, gt=0, description="recovery that does not end; blocked")
-    no_path_grace_s: float = Field(default=10.0, ge=0,
+    no_path_grace_s: float = Field(default=20.0, ge=0,
                                    description="a no-path in recovery waited out before the robot pauses")
     blocked_alert_s: float = Field(default=120.0, gt=0,
                                    description="blocked or off the link this long: the visit fails (blocked: "

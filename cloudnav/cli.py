@@ -27,6 +27,8 @@ DEMO_MUSEUM_ANCHOR = (60.17030, 24.93660)  # the museum map's origin on the flee
 #: data/virgil/stops.json), facing north
 VIRGIL_ROBOT_ID = "virgil-1"
 VIRGIL_START = (-22.8, 0.9, 1.5708)
+#: the person of data/courier/directory.json whose receiver app ``cloudnav up`` prints (Room 1.02)
+DEMO_RECEIVER_ID = "bruno-ferri"
 
 
 class CliError(Exception):
@@ -529,7 +531,10 @@ def cmd_up(args: argparse.Namespace) -> int:
                                              [f"uav-{i + 1}" for i in range(args.uavs)])
         from cloudnav.demo_robots import ServicePages, service_pages
 
-        person = directory.people[0] if directory.people else None
+        # the receiver whose phone page is printed: Room 1.02 (the escort the scenario tests fly with people
+        # about; the way into Room 1.01 is often cut by the simulated people), else the first person
+        person = next((p for p in directory.people if p.person_id == DEMO_RECEIVER_ID),
+                      directory.people[0] if directory.people else None)
         pages = ServicePages(tuple(f"robot-{j + 1}" for j in range(n_robots)),
                              person.person_id if person else None, person.name if person else "",
                              VIRGIL_ROBOT_ID if n_virgil else None)

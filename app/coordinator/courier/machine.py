@@ -140,7 +140,7 @@ class Timeouts:
     recovery_s: float = 60.0  # recovery that does not end -> blocked
     #: a no-path in recovery is waited out this long (the navigator retries every loop: people standing in
     #: a doorway move on) before the robot pauses and the receiver is alerted
-    no_path_grace_s: float = 10.0
+    no_path_grace_s: float = 20.0
     blocked_alert_s: float = 120.0  # blocked or off the link: the visit fails, the alert repeats this often
     docking_s: float = 90.0  # docking that does not end -> blocked
     arrived_dwell_s: float = 5.0  # arrived -> returning (or the next visit)
@@ -327,7 +327,9 @@ ROBOT_TRANSITIONS: tuple[Transition, ...] = (
     Transition(R.DOCKING, "docked", R.DOCKED, "always", ()),
     Transition(R.DOCKING, TIMEOUT, R.BLOCKED, "always", ("stop", "why_docking", "alert_blocked")),
     # navigation trouble (§9.2.2): recovery behaviours, then pause + alert (no path) or blocked
-    *(Transition(s, "no_path", R.RECOVERY, "always", ("remember", "regoal_here")) for s in _MOVING),
+    # no goal is sent again: the navigator keeps the goal and retries every loop (a new goal would restart
+    # its planner, which under people coming and going kept the robot at the reception in `cloudnav up`)
+    *(Transition(s, "no_path", R.RECOVERY, "always", ("remember",)) for s in _MOVING),
     *(Transition(s, "recovering", R.RECOVERY, "always", ("remember",)) for s in _MOVING),
     *(Transition(s, "stuck", R.BLOCKED, "always", ("stop", "why_stuck", "alert_blocked")) for s in _MOVING),
     Transition(R.RECOVERY, "nav_ok", None, "always", ()),
@@ -428,10 +430,6 @@ def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
             return _sent(new, new.goal, target.value, c)
         if target is R.DOCKING:
             return new, [Action("dock", {"pose": p.dock})]
-        return new, []
-    if name == "regoal_here":  # the navigator gave up: ask once more from here (in the updated map)
-        if new.goal is not None:
-            return _sent(new, new.goal, "retry", c)
         return new, []
     if name == "dock":
         return new, [Action("dock", {"pose": p.dock})]

@@ -238,7 +238,7 @@ def test_no_path_goes_through_recovery_to_pause_and_alerts_the_receiver():
     """§9.2.3 scenario 3: a closed door, no alternative path."""
     s = svc(R.ESCORTING, goal=OFFICE)
     s, acts = step(s, Ev("no_path"), CTX, 101.0)
-    assert s.state is R.RECOVERY and s.resume is R.ESCORTING and acts[0].kind == "goto"
+    assert s.state is R.RECOVERY and s.resume is R.ESCORTING and acts == []  # the navigator keeps retrying
     s, acts = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
     assert s.state is R.PAUSED and acts[1].params["to"] == "receiver"
     s, acts = step(s, Ev("home"), CTX, 110.0 + GRACE)
@@ -267,7 +267,7 @@ def test_no_path_to_the_reception_gives_the_visit_back_and_goes_home_without_ale
     for the dispatcher and the robot returns to its dock; only the operator is alerted."""
     s = svc(R.GOING_TO_READY, goal=READY)
     s, acts = step(s, Ev("no_path"), CTX, 101.0)
-    assert s.state is R.RECOVERY and s.resume is R.GOING_TO_READY and kinds(acts) == ["goto"]
+    assert s.state is R.RECOVERY and s.resume is R.GOING_TO_READY and kinds(acts) == []
     s, acts = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
     assert s.state is R.RETURNING and s.visit_id is None and s.goal == PRE
     assert [(a.kind, a.params.get("event") or a.params.get("to")) for a in acts] == [
