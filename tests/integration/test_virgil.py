@@ -180,6 +180,26 @@ def test_teleoperation_toward_a_wall_stops_before_it_and_stop_stops_at_once(muse
     guide = Channel(museum, "guide", TOKEN)
     try:
         tel = _telemetry(museum)
+
+        def wall_within_m(h: float) -> float:  # distance to the first wall along heading h (inf: none in 6 m)
+            return next((d for d in np.arange(0.0, 6.0, 0.05)
+                         if _clearance_m(tel["x_m"] + d * math.cos(h), tel["y_m"] + d * math.sin(h)) < 0.05),
+                        math.inf)
+
+        # the robot's heading after the tour is whatever its last goal left: turn it (teleoperation in
+        # place) toward the nearest wall, so the test drives into something
+        target = min(np.arange(-math.pi, math.pi, math.pi / 18), key=wall_within_m)
+        assert wall_within_m(target) < 6.0, "no wall within 6 m of the robot in any direction"
+        t_turn = time.monotonic()
+        while True:
+            err = math.atan2(math.sin(target - tel["theta_rad"]), math.cos(target - tel["theta_rad"]))
+            if abs(err) < 0.1 or time.monotonic() - t_turn > 30:
+                break
+            museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop",
+                             json={"v_mps": 0.0, "w_radps": math.copysign(0.4, err),
+                                   "duration_s": min(1.0, abs(err) / 0.4)})
+            time.sleep(0.3)
+            tel = _telemetry(museum)
         heading = tel["theta_rad"]
         ahead = [_clearance_m(tel["x_m"] + d * math.cos(heading), tel["y_m"] + d * math.sin(heading))
                  for d in np.arange(0.0, 6.0, 0.05)]
