@@ -421,7 +421,7 @@ class TestTwoRobots:
             wait_state(s, rid, "paused", 60)
             t_pause = time.monotonic() - t0
             alerts = [e for e in events(s, seq)
-                      if e["name"] == "courier.alert" and e["audience"] == "receiver"]
+                      if e["name"] == "visit.help" and e["audience"] == "receiver"]
             assert alerts and alerts[0]["receiver_id"] == ADA[0] and "no path" in alerts[0]["message"], alerts
             assert visit(s, vid)["state"] == "escorting"  # the visitor waits with the robot for the receiver
             wait_until(lambda: visit(s, vid)["state"] == "cancelled", PAUSED_S + 15, 0.25, "visit cancelled")

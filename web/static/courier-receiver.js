@@ -1,7 +1,8 @@
 // The receiver's phone (thesis §9.2.1, "Receiver App"): who you are (from the directory, or #receiver=<id>),
 // a notification for each visitor with Accept / Decline and the time-out counting down, the visit's progress
-// (robot on its way, escorting, arrived), and the alerts: the visitor asks for help (the robot cannot reach
-// the office, it paused), the robot is blocked. Everything shown comes from the channel's snapshot and events.
+// (robot on its way, escorting, arrived) with what the robot serving it does (its `robot.*` events), and the
+// help requests (`visit.help`: the robot cannot reach the office, it is blocked or lost its connection, and
+// the visitor needs you). Everything shown comes from the channel's snapshot and events.
 
 import { $, apiJson, boot, el, hashParams } from "./common.js";
 import { ROBOT_STATE, VISIT_TERMINAL, channel, countdown, peopleList, post, serverNow } from "./courier.js";
@@ -79,6 +80,11 @@ function card(v) {
   }
   text = `${v.visitor_name} ${text}${VISIT_TERMINAL.has(v.state) && v.reason ? ` (${v.reason})` : ""}.`;
   li.append(el("p", text, { className: "state", "data-testid": "visit-state" }));
+  const robot = v.robot_id && !VISIT_TERMINAL.has(v.state) ? st.robots.get(v.robot_id) : null;
+  if (robot && v.state !== "waiting_for_robot") {   // waiting: the robot's state is in the sentence above
+    li.append(el("p", `The robot is ${ROBOT_STATE[robot.state] || robot.state}.`,
+                 { className: "robot-state", "data-testid": "robot-state", dataset: { robotState: robot.state } }));
+  }
   if (v.state === "awaiting_receiver") {
     const cd = el("div", "", { className: "countdown", "data-testid": "answer-countdown" });
     li.append(cd);
@@ -148,7 +154,7 @@ function onEvent(msg) {
   const isNew = msg.visit && !st.visits.has(msg.visit.id);
   if (msg.visit) st.visits.set(msg.visit.id, msg.visit);
   const e = msg.event;
-  if (e.name === "courier.alert") {
+  if (e.name === "visit.help" || e.name === "courier.alert") {
     st.alerts.unshift(e);
     if (navigator.vibrate) navigator.vibrate([300, 150, 300]);
   } else if (isNew && navigator.vibrate) {

@@ -287,9 +287,11 @@ def list_events(manager: Manager, _: Reader, after: int = Query(default=0, ge=0,
 class CourierChannel(StreamSource):
     """Snapshot (the visits and robots this app shows; the directory for the kiosk), then one ``event``
     message per service event for this app, in ``seq`` order, each with the visit and robot it concerns as
-    they are after it. Woken by the manager of this process; a 1 s poll covers changes made by another
-    replica. The tablet also gets ``{"type": "robot", "robot": ...}`` when its robot's light signals,
-    battery (whole %), buttons or recovery behaviour change (polled every 0.5 s)."""
+    they are after it. A receiver gets the events of its own visits: theirs, ``visit.help``, and the
+    ``robot.*`` events (state, destination, availability) of the robot serving one of them. Woken by the
+    manager of this process; a 1 s poll covers changes made by another replica. The tablet also gets
+    ``{"type": "robot", "robot": ...}`` when its robot's light signals, battery (whole %), buttons or
+    recovery behaviour change (polled every 0.5 s)."""
 
     poll_s = 1.0
 

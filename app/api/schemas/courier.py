@@ -104,14 +104,21 @@ class CourierEventPublic(PublicModel):
 
     seq: int
     t_unix_s: float
-    name: str = Field(description="visit.<state>, robot.<state>, courier.notify, courier.alert, ...")
+    name: str = Field(description="visit.<state>, visit.help (the visitor with the robot needs the "
+                                  "receiver), robot.<state>, robot.availability (available or not without "
+                                  "a state change: an operator's hold or release, the battery or link "
+                                  "rule), courier.notify, courier.alert, ...")
     severity: str
     message: str
     robot_id: str | None
     visit_id: str | None
     receiver_id: str | None
     audience: str = Field(description="who it is for: all, kiosk, receiver, tablet, operator")
-    data: dict[str, Any]
+    data: dict[str, Any] = Field(description="robot.<state>: state, from, destination (reception, office, "
+                                             "dock or null); robot.availability: available, reason (battery, "
+                                             "link, busy, blocked, operator_hold or null), state, "
+                                             "was_available, was_reason; visit.<state>: state, reason; "
+                                             "visit.help: reason (no_path, blocked, link), robot_state")
 
 
 class DurationPublic(PublicModel):

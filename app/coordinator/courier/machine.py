@@ -14,8 +14,8 @@ Robot service (Fig. 9.7)::
       |                                                      paused -home / time-out-> returning
       +-- docked <-docked- docking <-reached (pre-dock pose)- returning  (assign: -> going_to_ready)
     moving (going_to_ready, escorting, returning) -no_path / recovering-> recovery
-    recovery -nav_ok-> back; -no_path (still, after no_path_grace_s)-> paused (+ alert receiver; on the way
-      to the reception: the visit is requeued, returning); -stuck / time-out-> blocked (+ alert)
+    recovery -nav_ok-> back; -no_path (still, after no_path_grace_s)-> paused (+ help to the receiver; on the
+      way to the reception: the visit is requeued, returning); -stuck / time-out-> blocked (+ alert, help)
     any -link bad-> unavailable (robot stops) -link ok-> back;  docked -battery low-> unavailable
     unavailable(battery) -battery >= threshold + hysteresis-> docked;  blocked -reset (operator)-> returning
     unavailable(link) with a visit -time-out-> the visit fails, home once the link is back
@@ -80,6 +80,7 @@ __all__ = [
     "assign_robot",
     "availability",
     "derive_events",
+    "destination",
     "step",
     "step_visit",
 ]
@@ -189,7 +190,9 @@ class Ev:
 class Action:
     """Something the manager must do: ``goto`` (pose, planner, purpose), ``stop``, ``dock`` (pose),
     ``notify`` (to: receiver | tablet | kiosk | operator, message), ``alert`` (to, message: a warning),
-    ``visit`` (visit_id, event: escorting | arrived | cancelled | failed | requeue, reason)."""
+    ``help`` (to: receiver, message, reason: ``no_path | blocked | link``: the visitor with the robot needs
+    the receiver to come), ``visit`` (visit_id, event: escorting | arrived | cancelled | failed | requeue,
+    reason)."""
 
     kind: str
     params: Mapping[str, Any] = field(default_factory=dict)
@@ -376,6 +379,11 @@ def _visit(s: RobotService, event: str, reason: str = "") -> list[Action]:
     return [Action("visit", {"visit_id": s.visit_id, "event": event, "reason": reason})]
 
 
+def _help(message: str, reason: str) -> Action:
+    """The visitor with the robot needs the receiver: ``reason`` is ``no_path``, ``blocked`` or ``link``."""
+    return Action("help", {"to": "receiver", "message": message, "reason": reason})
+
+
 def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
             ) -> tuple[RobotService, list[Action]]:
     """Apply one named effect: the changed service and the actions it asks for."""
@@ -405,11 +413,11 @@ def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
     if name == "alert_blocked":
         return new, [Action("alert", {"to": "operator", "message": f"{old.robot_id} is blocked "
                                       f"({new.reason or 'stuck'}): it needs a reset"}),
-                     *([Action("alert", {"to": "receiver", "message": "the robot is blocked: please come to "
-                                         "meet your visitor"})] if old.visit_id else [])]
+                     *([_help("the robot is blocked: please come to meet your visitor", "blocked")]
+                       if old.visit_id else [])]
     if name == "alert_no_path":
-        return new, [Action("alert", {"to": "receiver", "message": "the robot cannot reach your office "
-                                      "(no path): please come to meet your visitor"})] if old.visit_id else []
+        return new, [_help("the robot cannot reach your office (no path): please come to meet your visitor",
+                           "no_path")] if old.visit_id else []
     if name == "alert_no_path_ready":
         return new, [Action("alert", {"to": "operator", "message": f"{old.robot_id} cannot reach the "
                                       "reception (no path): its visit goes back to the queue, it returns to "
@@ -451,8 +459,7 @@ def _effect(name: str, old: RobotService, new: RobotService, e: Ev, c: Context
         if home:
             back = replace(back, resume=R.RETURNING, goal=p.pre_dock)
         return back, [*_visit(old, "failed", "the robot lost its link to the cloud"),
-                      Action("alert", {"to": "receiver", "message": "the robot lost its connection: please "
-                                       "come to meet your visitor"}),
+                      _help("the robot lost its connection: please come to meet your visitor", "link"),
                       Action("alert", {"to": "operator", "message": f"{old.robot_id} has been off the link "
                                        "too long: its visit failed"})]
     if name == "fail_visit":
@@ -610,6 +617,28 @@ def derive_events(s: RobotService, o: Observation, ctx: Context) -> list[Ev]:
             out.append(Ev("docked"))
     out.append(Ev(TIMEOUT))
     return out
+
+
+# ------------------------------------------------------------------------------------------- destination
+#: where a robot in each moving state is going (paused, recovery and unavailable: where it resumes to)
+_DESTINATIONS: Mapping[RobotState, str] = MappingProxyType({
+    R.GOING_TO_READY: "reception", R.READY: "reception", R.ESCORTING: "office", R.ARRIVED: "office",
+    R.RETURNING: "dock", R.DOCKING: "dock",
+})
+
+
+def destination(s: RobotService) -> str | None:
+    """Where the robot is going or stands for its service: ``reception``, ``office``, ``dock``; None when
+    docked or blocked (a paused, recovering or unavailable robot: where it resumes to).
+
+    >>> destination(RobotService("r", RobotState.PAUSED, 0.0, resume=RobotState.ESCORTING))
+    'office'
+    >>> destination(RobotService("r", RobotState.DOCKED, 0.0)) is None
+    True
+    """
+    if s.state in (R.PAUSED, R.RECOVERY, R.UNAVAILABLE):
+        return _DESTINATIONS.get(s.resume) if s.resume is not None else None
+    return _DESTINATIONS.get(s.state)
 
 
 # ------------------------------------------------------------------------------------------- availability

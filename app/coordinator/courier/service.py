@@ -60,6 +60,7 @@ from app.coordinator.courier.machine import (
     assign_robot,
     availability,
     derive_events,
+    destination,
     step,
     step_visit,
 )
@@ -254,6 +255,14 @@ class CourierManager:
         except Exception:
             return None
 
+    @staticmethod
+    def _available(s: RobotService, ctx: Context, held: bool) -> tuple[bool, str | None]:
+        """May the robot take a new visit, and if not why: the machine's rule, then the operator hold."""
+        ok, why = availability(s, ctx)
+        if ok and held:
+            return False, "operator_hold"
+        return ok, why
+
     # ------------------------------------------------------------------ reads
     def get_visit(self, visit_id: str) -> VisitRecord:
         v = self.store.get_visit(visit_id) if len(visit_id) <= 32 else None
@@ -282,9 +291,7 @@ class CourierManager:
         s = service_of(rec)
         dock = self._dock(rec, rec.robot_id, None)
         ctx = self.context(dock)
-        ok, why = availability(s, ctx)
-        if ok and self._held(rec.robot_id) is not None:
-            ok, why = False, "operator_hold"
+        ok, why = self._available(s, ctx, self._held(rec.robot_id) is not None)
         view = self.fleet.state.view("robot", rec.robot_id)
         t = (view.telemetry if view is not None else None) or {}
         control = self.nav.latest(rec.robot_id, "control") or {}
@@ -398,6 +405,7 @@ class CourierManager:
     def _robot_event(self, robot_id: str, e: Ev, actor: str = "") -> CourierRobotRecord:
         refused: list[ActionRefused] = []
         acts_out: list[Action] = []
+        held = self._held(robot_id) is not None
 
         def change(old: CourierRobotRecord | None) -> tuple[CourierRobotRecord, list[CourierEvent]] | None:
             assert old is not None
@@ -409,7 +417,8 @@ class CourierManager:
                 refused.append(exc)
                 return None
             acts_out.extend(acts)
-            return self._robot_change(old, s, new, acts, cause=f"{e.name} ({actor})" if actor else e.name)
+            events = self._robot_change(old, s, new, acts, cause=f"{e.name} ({actor})" if actor else e.name)
+            return self._with_availability(old, s, new, ctx, held, old.dock_id, events)
 
         with self._writes:
             rec, written = self.store.update_robot(robot_id, change)
@@ -422,9 +431,15 @@ class CourierManager:
         return self.store.get_robot(robot_id) or rec
 
     def _robot_change(self, old: CourierRobotRecord, s: RobotService, new: RobotService,
-                      acts: Sequence[Action], cause: str = ""
-                      ) -> tuple[CourierRobotRecord, list[CourierEvent]]:
+                      acts: Sequence[Action], cause: str = "") -> list[CourierEvent]:
+        """The events of one transition ``s -> new``: ``robot.<state>`` (with the receiver of the visit it
+        serves, whose channel gets it), then its ``courier.notify`` / ``courier.alert`` and ``visit.help``."""
         events: list[CourierEvent] = []
+        vid = new.visit_id or s.visit_id
+        receiver = None
+        if vid is not None:
+            v = self.store.get_visit(vid)
+            receiver = v.receiver_id if v is not None else None
         if new.state is not s.state or new.since_unix_s != s.since_unix_s:
             why = f" ({new.reason})" if new.state in (R.UNAVAILABLE, R.BLOCKED) and new.reason else ""
             sev = "critical" if new.state is R.BLOCKED else ("warning" if new.state in (
@@ -432,19 +447,45 @@ class CourierManager:
             after = f" after {cause}" if cause and cause not in ("telemetry", "timeout") else ""
             events.append(CourierEvent(f"robot.{new.state.value}",
                                        f"{s.robot_id}: {_MESSAGES[new.state]}{why}{after}", sev,
-                                       robot_id=s.robot_id, visit_id=new.visit_id or s.visit_id,
-                                       data={"state": new.state.value, "from": s.state.value}))
-        vid = new.visit_id or s.visit_id
-        receiver = None
-        if vid is not None:
-            v = self.store.get_visit(vid)
-            receiver = v.receiver_id if v is not None else None
+                                       robot_id=s.robot_id, visit_id=vid, receiver_id=receiver,
+                                       data={"state": new.state.value, "from": s.state.value,
+                                             "destination": destination(new)}))
         for a in acts:
             if a.kind in ("notify", "alert"):
                 events.append(CourierEvent(f"courier.{a.kind}", str(a.params["message"]),
                                            "warning" if a.kind == "alert" else "info", robot_id=s.robot_id,
                                            visit_id=vid, receiver_id=receiver, audience=str(a.params["to"])))
-        return record_of(new, old.dock_id), events
+            elif a.kind == "help":
+                events.append(CourierEvent("visit.help", str(a.params["message"]), "warning",
+                                           robot_id=s.robot_id, visit_id=vid, receiver_id=receiver,
+                                           audience="receiver",
+                                           data={"reason": str(a.params["reason"]),
+                                                 "robot_state": new.state.value}))
+        return events
+
+    def _with_availability(self, old: CourierRobotRecord | None, s0: RobotService, s: RobotService,
+                           ctx: Context, held: bool, dock_id: str, events: list[CourierEvent]
+                           ) -> tuple[CourierRobotRecord, list[CourierEvent]]:
+        """The record of ``s`` with its availability (``available``, ``unavailable_reason`` in its data), and
+        ``events`` plus a ``robot.availability`` when the availability changed while the state did not (an
+        operator's hold or release, the battery or link rule on a busy robot): a state change has its own
+        ``robot.<state>`` event, with the robot as it is after it."""
+        ok, why = self._available(s, ctx, held)
+        rec = record_of(s, dock_id, available=ok, unavailable_reason=why)
+        if old is None or "available" not in old.data:
+            return rec, events  # first sight, or a record from before availability was stored: no event
+        before = (bool(old.data["available"]), old.data.get("unavailable_reason"))
+        moved = s.state is not s0.state or s.since_unix_s != s0.since_unix_s
+        if before == (ok, why) or moved:
+            return rec, events
+        vid = s.visit_id or s0.visit_id
+        v = self.store.get_visit(vid) if vid is not None else None
+        msg = "available again" if ok else f"unavailable ({why})"
+        return rec, [*events, CourierEvent(
+            "robot.availability", f"{s.robot_id}: {msg}", "info" if ok else "warning", robot_id=s.robot_id,
+            visit_id=vid, receiver_id=v.receiver_id if v is not None else None,
+            data={"available": ok, "reason": why, "state": s.state.value, "was_available": before[0],
+                  "was_reason": before[1]})]
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
@@ -498,12 +539,13 @@ class CourierManager:
     def tick_robot(self, robot_id: str, now: float | None = None) -> None:
         """One step of one robot's service (the caller holds its lease)."""
         obs = self.observe(robot_id)
+        held = self._held(robot_id) is not None
         acts_out: list[Action] = []
 
         def change(old: CourierRobotRecord | None) -> tuple[CourierRobotRecord, list[CourierEvent]] | None:
             t = time.time() if now is None else now
             if old is None:
-                return self._first_sight(robot_id, obs, t, acts_out)
+                return self._first_sight(robot_id, obs, t, acts_out, held)
             s0 = service_of(old)
             ctx = self.context(self._dock(old, robot_id, obs.pose))
             s = s0
@@ -512,14 +554,17 @@ class CourierManager:
             for e in derive_events(s0, obs, ctx):
                 s1, more = step(s, e, ctx, t)
                 if more or s1.state is not s.state or s1.since_unix_s != s.since_unix_s:
-                    events += self._robot_change(old, s, s1, more, cause=e.name)[1]  # one per transition
+                    events += self._robot_change(old, s, s1, more, cause=e.name)  # one per transition
                 s = s1
                 acts.extend(more)
+            rec, events = self._with_availability(old, s0, s, ctx, held, old.dock_id, events)
             if (replace(s, battery_pct=None) == replace(s0, battery_pct=None)
-                    and abs((s.battery_pct or 0.0) - (s0.battery_pct or 0.0)) < 1.0):
+                    and abs((s.battery_pct or 0.0) - (s0.battery_pct or 0.0)) < 1.0
+                    and rec.data["available"] == old.data.get("available")
+                    and rec.data["unavailable_reason"] == old.data.get("unavailable_reason")):
                 return None  # nothing but a battery change under 1 %: no write
             acts_out.extend(acts)
-            return record_of(s, old.dock_id), events
+            return rec, events
 
         with self._writes:
             rec, written = self.store.update_robot(robot_id, change)
@@ -527,7 +572,7 @@ class CourierManager:
         if rec is not None and acts_out:
             self._execute(robot_id, acts_out, rec)
 
-    def _first_sight(self, robot_id: str, obs: Observation, now: float, acts_out: list[Action]
+    def _first_sight(self, robot_id: str, obs: Observation, now: float, acts_out: list[Action], held: bool
                      ) -> tuple[CourierRobotRecord, list[CourierEvent]]:
         dock = self._dock(None, robot_id, obs.pose)
         at_dock = obs.pose is not None and math.hypot(obs.pose[0] - dock.pose[0],
@@ -541,8 +586,9 @@ class CourierManager:
                                             "purpose": "dock"}))
         ev = CourierEvent(f"robot.{s.state.value}", f"{robot_id} joins the Courier service: "
                           f"{_MESSAGES[s.state]} ({dock.dock_id})", robot_id=robot_id,
-                          data={"state": s.state.value, "dock_id": dock.dock_id})
-        return record_of(s, dock.dock_id), [ev]
+                          data={"state": s.state.value, "dock_id": dock.dock_id,
+                                "destination": destination(s)})
+        return self._with_availability(None, s, s, self.context(dock), held, dock.dock_id, [ev])
 
     # ------------------------------------------------------------------ dispatch: visit time-outs, assignment
     def dispatch(self, now: float | None = None) -> None:

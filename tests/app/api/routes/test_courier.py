@@ -275,3 +275,89 @@ def test_the_tablet_channel_follows_its_robot_lights(courier):
     with c.websocket_connect(url) as ws, pytest.raises(WebSocketDisconnect) as closed:
         ws.receive_json()
     assert closed.value.code == 1008
+
+
+# ------------------------------------------------------------------------------- who gets which event
+def _channels(m) -> dict:
+    """One channel of each app (and of two receivers), snapshot taken: their deltas are what they get."""
+    from app.api.routes.courier import CourierChannel
+
+    chans = {"mine": CourierChannel(m, "receiver", "chiara-russo", None),
+             "other": CourierChannel(m, "receiver", "bruno-ferri", None),
+             "kiosk": CourierChannel(m, "kiosk", None, None),
+             "tablet": CourierChannel(m, "tablet", None, "robot-1")}
+    for ch in chans.values():
+        ch._snapshot()
+    return chans
+
+
+def _got(ch) -> list[dict]:
+    return [msg for msg in ch._deltas() if msg["type"] == "event"]
+
+
+def test_a_receiver_gets_the_robot_events_and_the_help_of_its_own_visits_only(courier):
+    c, m = courier.client, courier.manager
+    robot = courier.add("robot-1")
+    c.get("/api/v1/courier/robots", headers=bearer())
+    chans = _channels(m)
+    body = {"visitor_name": "Ada Visitor", "receiver_id": "chiara-russo"}
+    vid = c.post("/api/v1/courier/visits", json=body, headers=bearer()).json()["id"]
+    c.post(f"/api/v1/courier/visits/{vid}/accept", headers=bearer())
+    m.dispatch()
+    mine = _got(chans["mine"])  # read now: a message carries the robot as it is when it is sent
+    going = [msg for msg in mine if msg["event"]["name"] == "robot.going_to_ready"]
+    assert going and going[0]["event"]["data"]["destination"] == "reception"
+    assert going[0]["robot"]["state"] == "going_to_ready"
+    assert going[0]["robot"]["goal"] == {"x_m": READY[0], "y_m": READY[1], "theta_rad": READY[2]}
+    robot.reach()
+    m.tick_robot("robot-1")
+    assert c.post("/api/v1/courier/robots/robot-1/start", headers=bearer()).json()["state"] == "escorting"
+    office = robot.goals[-1][0]
+    robot.path = {"goal": {"x_m": office[0], "y_m": office[1], "theta_rad": 0.0}, "status": "no_path",
+                  "t_unix_s": time.time() + 60.0}
+    m.tick_robot("robot-1")
+    m.tick_robot("robot-1", now=time.time() + m.config.timeouts.no_path_grace_s + 1)
+
+    mine += _got(chans["mine"])
+    names = [msg["event"]["name"] for msg in mine]
+    robot_events = [n for n in names if n.startswith("robot.")]
+    assert robot_events == ["robot.going_to_ready", "robot.ready", "robot.escorting", "robot.recovery",
+                            "robot.paused"], names
+    by_name = {msg["event"]["name"]: msg for msg in mine}
+    assert by_name["robot.escorting"]["event"]["data"] == {"state": "escorting", "from": "ready",
+                                                          "destination": "office"}
+    assert by_name["robot.paused"]["robot"]["state"] == "paused"
+    help_ = by_name["visit.help"]
+    assert help_["event"]["receiver_id"] == "chiara-russo" and help_["event"]["audience"] == "receiver"
+    assert help_["event"]["data"] == {"reason": "no_path", "robot_state": "paused"}
+    assert help_["visit"]["id"] == vid and help_["visit"]["visitor_name"] == "Ada Visitor"
+    assert "courier.alert" not in names  # the help request has its own event
+
+    assert _got(chans["other"]) == []  # another receiver gets none of it
+    for app in ("kiosk", "tablet"):
+        got = [msg["event"]["name"] for msg in _got(chans[app])]
+        assert "robot.paused" in got and "visit.help" not in got, (app, got)
+    events = c.get("/api/v1/courier/events", headers=bearer()).json()
+    assert [e["name"] for e in events].count("visit.help") == 1
+
+
+def test_an_operator_hold_and_release_reach_the_kiosk_and_tablet_as_robot_availability(courier):
+    c, m = courier.client, courier.manager
+    courier.add("robot-1")
+    c.get("/api/v1/courier/robots", headers=bearer())
+    chans = _channels(m)
+    m.fleet.holds.set("robot", "robot-1", "tok", "an operator", "stop")
+    try:
+        m.tick_robot("robot-1")
+        for app in ("kiosk", "tablet"):
+            (msg,) = _got(chans[app])
+            assert msg["event"]["name"] == "robot.availability"
+            assert msg["event"]["data"] == {"available": False, "reason": "operator_hold", "state": "docked",
+                                            "was_available": True, "was_reason": None}
+            assert (msg["robot"]["available"], msg["robot"]["unavailable_reason"]) == (False, "operator_hold")
+    finally:
+        m.fleet.holds.release("robot", "robot-1")
+    m.tick_robot("robot-1")
+    (msg,) = _got(chans["kiosk"])
+    assert msg["event"]["data"]["available"] is True and msg["robot"]["available"] is True
+    assert _got(chans["mine"]) == [] and _got(chans["other"]) == []  # no visit: no receiver's business

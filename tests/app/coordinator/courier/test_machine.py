@@ -31,6 +31,7 @@ from app.coordinator.courier.machine import (
     assign_robot,
     availability,
     derive_events,
+    destination,
     link_verdict,
     step,
     step_visit,
@@ -241,6 +242,7 @@ def test_no_path_goes_through_recovery_to_pause_and_alerts_the_receiver():
     assert s.state is R.RECOVERY and s.resume is R.ESCORTING and acts == []  # the navigator keeps retrying
     s, acts = step(s, Ev("no_path"), CTX, 101.0 + GRACE)
     assert s.state is R.PAUSED and acts[1].params["to"] == "receiver"
+    assert (acts[1].kind, acts[1].params["reason"]) == ("help", "no_path")  # the receiver's visit.help
     s, acts = step(s, Ev("home"), CTX, 110.0 + GRACE)
     assert s.state is R.RETURNING and acts[0].params["event"] == "cancelled"
 
@@ -349,3 +351,27 @@ def test_a_robot_off_the_link_too_long_fails_its_visit_and_goes_home_when_back()
     assert step(s, Ev(TIMEOUT), CTX, 500.0) == (s, [])  # no visit any more: nothing repeats
     s, acts = step(s, tel(), CTX, 600.0)
     assert s.state is R.RETURNING and acts[0].params["pose"] == PRE
+
+
+def test_the_receiver_is_asked_for_help_when_the_visitor_is_left_with_a_stuck_robot():
+    """``help`` (the manager's ``visit.help``) for the receiver: blocked, off the link too long; none without
+    a visit (nobody with the robot), and the operator's alerts stay ``alert``."""
+    _, acts = step(svc(R.ESCORTING, goal=OFFICE), Ev("stuck"), CTX, 101.0)
+    told = [(a.kind, a.params["to"], a.params.get("reason")) for a in acts if a.kind in ("alert", "help")]
+    assert told == [("alert", "operator", None), ("help", "receiver", "blocked")]
+    _, acts = step(svc(R.RETURNING, visit_id=None, goal=PRE), Ev("stuck"), CTX, 101.0)
+    assert "help" not in kinds(acts)
+    s, _ = step(svc(R.ESCORTING, goal=OFFICE), tel(link_ok=False), CTX, 101.0)
+    _, acts = step(s, Ev(TIMEOUT), CTX, 101.0 + 40.0)
+    assert [a.params["reason"] for a in acts if a.kind == "help"] == ["link"]
+
+
+@pytest.mark.parametrize(("state", "resume", "where"), [
+    (R.DOCKED, None, None), (R.GOING_TO_READY, None, "reception"), (R.READY, None, "reception"),
+    (R.ESCORTING, None, "office"), (R.ARRIVED, None, "office"), (R.RETURNING, None, "dock"),
+    (R.DOCKING, None, "dock"), (R.BLOCKED, None, None), (R.PAUSED, R.ESCORTING, "office"),
+    (R.RECOVERY, R.GOING_TO_READY, "reception"), (R.UNAVAILABLE, R.RETURNING, "dock"),
+    (R.UNAVAILABLE, None, None),
+])
+def test_where_the_robot_goes(state, resume, where):
+    assert destination(svc(state, resume=resume)) == where

@@ -208,3 +208,116 @@ def test_cancelling_a_visit_sends_its_robot_home(parts):
     rec = m.store.get_robot("r1")
     assert rec.state == "returning" and rec.data["visit_id"] is None
     m.stop()
+
+
+# ------------------------------------------------------------------------------- events for the apps
+def _events(m: CourierManager, after: int = 0) -> list:
+    return m.store.events(after, 1000)
+
+
+def _escorting(parts, m: CourierManager, receiver: str = "bruno-ferri"):
+    """A visit for ``receiver`` escorted by r1 (docked, ticked): the visit."""
+    v = m.create_visit("Ada", receiver, False, "kiosk")
+    m.answer(v.visit_id, True, "receiver")
+    m.dispatch()
+    parts.nav.paths["r1"] = {"goal": {"x_m": READY[0], "y_m": READY[1]}, "status": "reached",
+                             "t_unix_s": time.time() + 1}
+    m.tick_robot("r1")
+    m.command("r1", "start", "tablet")
+    return v
+
+
+def test_the_robot_events_of_a_visit_name_its_receiver_and_where_the_robot_goes(parts):
+    parts.fleet.add("r1")
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    first = _events(m)[-1]
+    assert first.name == "robot.docked" and first.receiver_id is None  # no visit: no receiver
+    seq = m.store.last_seq()
+    v = _escorting(parts, m)
+    robot = {e.name: e for e in _events(m, seq) if e.name.startswith("robot.")}
+    assert list(robot) == ["robot.going_to_ready", "robot.ready", "robot.escorting"]
+    for e in robot.values():
+        assert (e.receiver_id, e.visit_id, e.audience) == ("bruno-ferri", v.visit_id, "all")
+    assert robot["robot.going_to_ready"].data == {"state": "going_to_ready", "from": "docked",
+                                                  "destination": "reception"}
+    assert robot["robot.escorting"].data["destination"] == "office"
+    m.stop()
+
+
+def test_an_operator_hold_and_release_are_robot_availability_events(parts):
+    parts.fleet.add("r1")
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    seq = m.store.last_seq()
+    m.tick_robot("r1")
+    assert _events(m, seq) == []  # nothing changed: no event
+    parts.fleet.held["r1"] = SimpleNamespace(holder="op")
+    m.tick_robot("r1")
+    (e,) = _events(m, seq)
+    assert e.name == "robot.availability" and e.robot_id == "r1" and e.severity == "warning"
+    assert e.data == {"available": False, "reason": "operator_hold", "state": "docked", "was_available": True,
+                      "was_reason": None}
+    assert m.store.get_robot("r1").state == "docked"  # no state change of the service
+    m.tick_robot("r1")
+    assert len(_events(m, seq)) == 1  # still held: once
+    parts.fleet.held.clear()
+    m.tick_robot("r1")
+    e = _events(m, seq)[-1]
+    assert e.name == "robot.availability" and e.data["available"] is True and e.data["reason"] is None
+    assert any(f.name == "robot.availability" for f in parts.fleet.events)  # also on the fleet stream
+    m.stop()
+
+
+def test_the_battery_rule_on_a_robot_that_keeps_its_state_is_a_robot_availability_event(parts):
+    view = parts.fleet.add("r1", pose=(4.3, 4.6, 0.0))  # first seen away: returning (assignable)
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    assert m.robot_public(m.store.get_robot("r1"))["available"] is True
+    seq = m.store.last_seq()
+    view.telemetry["battery_pct"] = 15.0
+    m.tick_robot("r1")
+    (e,) = _events(m, seq)
+    assert e.name == "robot.availability" and e.data["available"] is False and e.data["reason"] == "battery"
+    assert e.data["state"] == "returning" and e.receiver_id is None
+    m.stop()
+
+
+def test_a_robot_state_change_has_no_availability_event_of_its_own(parts):
+    """Docked -> going_to_ready makes the robot busy: ``robot.going_to_ready`` says it (with the robot)."""
+    parts.fleet.add("r1")
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    seq = m.store.last_seq()
+    v = m.create_visit("Ada", "bruno-ferri", False, "kiosk")
+    m.answer(v.visit_id, True, "receiver")
+    m.dispatch()
+    names = [e.name for e in _events(m, seq)]
+    assert "robot.going_to_ready" in names and "robot.availability" not in names
+    assert m.store.get_robot("r1").data["unavailable_reason"] == "busy"
+    m.stop()
+
+
+def test_a_visitor_stuck_with_the_robot_is_a_visit_help_event_for_the_receiver(parts):
+    """§9.2.3 scenario 3 (the office door closed): no path in recovery past the grace -> paused, and the
+    receiver is asked to come: ``visit.help`` (no receiver-bound ``courier.alert`` any more)."""
+    parts.fleet.add("r1")
+    m = _manager(parts, "a")
+    m.tick_robot("r1")
+    v = _escorting(parts, m)
+    office = m.directory.person("bruno-ferri").pose
+    parts.nav.paths["r1"] = {"goal": {"x_m": office[0], "y_m": office[1]}, "status": "no_path",
+                             "t_unix_s": time.time() + 1}
+    seq = m.store.last_seq()
+    m.tick_robot("r1")
+    assert m.store.get_robot("r1").state == "recovery"
+    m.tick_robot("r1", now=time.time() + m.config.timeouts.no_path_grace_s + 1)
+    assert m.store.get_robot("r1").state == "paused"
+    events = _events(m, seq)
+    (help_,) = [e for e in events if e.name == "visit.help"]
+    assert (help_.visit_id, help_.receiver_id, help_.robot_id, help_.audience, help_.severity) == (
+        v.visit_id, "bruno-ferri", "r1", "receiver", "warning")
+    assert help_.data == {"reason": "no_path", "robot_state": "paused"}
+    assert "please come to meet your visitor" in help_.message
+    assert not [e for e in events if e.name == "courier.alert" and e.audience == "receiver"]
+    m.stop()
