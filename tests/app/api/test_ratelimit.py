@@ -23,11 +23,11 @@ BURST = 3
 PER_MIN = 60  # one token a second: Retry-After is 1 s
 
 
-def _settings(tmp_path, redis_url: str, token: str):
+def _settings(tmp_path, redis_url: str, token: str, per_min: int = PER_MIN):
     s = offline_settings(tmp_path)
     s.redis = RedisSettings(url=redis_url)
     s.bootstrap_token = token
-    s.api.rate_burst, s.api.rate_per_min = BURST, PER_MIN
+    s.api.rate_burst, s.api.rate_per_min = BURST, per_min
     return s
 
 
@@ -39,6 +39,13 @@ def token() -> str:
 @pytest.fixture
 def limited(tmp_path, redis_url, token):
     with TestClient(create_app(_settings(tmp_path, redis_url, token))) as c:
+        yield c
+
+
+@pytest.fixture
+def slow_refill(tmp_path, redis_url, token):
+    """One token a minute: the bucket stays empty however slowly the machine runs the test."""
+    with TestClient(create_app(_settings(tmp_path, redis_url, token, per_min=1))) as c:
         yield c
 
 
@@ -133,9 +140,10 @@ def test_every_mutating_api_route_is_counted():
     assert [f"{r.methods} {r.path}" for r in mutating if not depends_on_auth(r.dependant)] == []
 
 
-def test_stops_are_never_refused_for_the_rate(limited, token):
+def test_stops_are_never_refused_for_the_rate(slow_refill, token):
     """A guide holding a drive button can empty the bucket: the stop and the abort must still get through
     (the robot is unknown here, so the answer is 404, never 429), and the OpenAPI does not promise a 429."""
+    limited = slow_refill
     while _mutate(limited, token).status_code != 429:
         pass
     for path in ("/api/v1/robots/robot-x/stop", "/api/v1/virgil/sessions/robot-x/stop",
