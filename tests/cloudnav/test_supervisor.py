@@ -20,9 +20,9 @@ FAILS = [sys.executable, "-c", "import sys; print('boom'); sys.exit(1)"]
 SLEEPS = [sys.executable, "-c", "import time; time.sleep(60)"]
 
 
-def _supervisor(tmp_path: Path, **kw: object) -> Supervisor:
+def _supervisor(tmp_path: Path, heartbeat_s: float = 0.5, **kw: object) -> Supervisor:
     return Supervisor(tmp_path / "logs", max_restarts=2, grace_s=2.0, status_path=tmp_path / STATUS_FILE,
-                      backoff_base_s=0.05, heartbeat_s=0.5, **kw)  # type: ignore[arg-type]
+                      backoff_base_s=0.05, heartbeat_s=heartbeat_s, **kw)  # type: ignore[arg-type]
 
 
 def _wait(pred, timeout_s: float, what: str):  # type: ignore[no-untyped-def]
@@ -121,7 +121,9 @@ def test_cloudnav_status_prints_the_parts_and_exits_1_on_a_given_up_part(tmp_pat
 
     none = status()
     assert none.returncode == 3 and "no supervisor status" in none.stdout
-    sup = _supervisor(tmp_path)
+    # nothing steps the supervisor while `cloudnav status` starts (seconds on a loaded machine): a heartbeat
+    # long enough that its record is not yet stale then (staleness: the doctest of status_problems)
+    sup = _supervisor(tmp_path, heartbeat_s=20.0)
     sup.start(ProcessSpec("keeper", SLEEPS))
     sup.start(ProcessSpec("flaky", FAILS))
     try:
