@@ -6,6 +6,9 @@
 // ({"error": {code, field, reason, message}}) is shown next to the field it names.
 
 import { $, api, detail, el, stream } from "./common.js";
+import { courierShell } from "./shell.js";
+
+courierShell();   // the three apps' token form and #conn, before any page script looks them up
 
 export const VISIT_TERMINAL = new Set(["accepted", "declined", "no_answer", "arrived", "cancelled", "failed"]);
 

@@ -5,7 +5,10 @@
 // Streams: the Virgil channel (session, obstacles), the robot's nav stream (scan, pose, path) and its camera;
 // each reconnects by itself, and "connection lost" is shown while one is down.
 import { $, api, boot, el, fitCanvas, stream } from "/static/common.js";
+import { guideShell } from "/static/shell.js";
 import { Links, V, enc, followCamera, pickRobot, refusal, robotId } from "/static/virgil-common.js";
+
+guideShell();   // the token form, #lost and #error, before anything below looks them up
 
 const rid = robotId();
 const st = {

@@ -3,7 +3,10 @@
 // another; cleared, the video alone). `#robot=<id>&token=<service token>`: it only listens (the Virgil
 // channel with app=screen, the camera stream, the media files). Reconnects by itself; "connection lost" shown.
 import { $, boot, stream } from "/static/common.js";
+import { screenShell } from "/static/shell.js";
 import { Links, V, enc, followCamera, pickRobot, renderMedia, robotId } from "/static/virgil-common.js";
+
+screenShell();   // the token form, #lost and #error, before anything below looks them up
 
 const rid = robotId();
 const links = new Links($("lost"), null, ["screen channel", "camera"]);
