@@ -644,7 +644,9 @@ def main() -> int:
                     help="missions per stored-map row (default 10, 5 quick)")
     ap.add_argument("--replans", type=int, default=None, help="in-flight re-plans (default 3, 1 quick)")
     ap.add_argument("--planner", default="riskastar", help="planner of the stored-map missions")
-    ap.add_argument("--speedup", type=float, default=5.0, help="simulator time speed-up")
+    ap.add_argument("--speedup", type=float, default=2.0,
+                    help="simulator time speed-up (at 5 a loaded machine may build the new map version "
+                         "only after the flight to re-plan has landed)")
     ap.add_argument("--n", default=None, help="capacity: comma-separated N (default 10,50,100,200,400,800)")
     ap.add_argument("--seconds", type=float, default=None,
                     help="capacity: seconds per N (default 20, 6 quick)")
