@@ -3,20 +3,16 @@
 
 from __future__ import annotations
 
+from app.coordinator.errors import DomainError
+
 __all__ = ["MissionError", "MissionNotFound", "MissionRefused", "MissionRequestInvalid", "VehicleUnavailable"]
 
 
-class MissionError(Exception):
-    """Base of the Coordination Manager's errors: ``code``, ``field`` (or None), ``reason``."""
+class MissionError(DomainError):
+    """Base of the Coordination Manager's errors: ``code``, ``field`` (or None), ``reason``
+    (:class:`~app.coordinator.errors.DomainError`)."""
 
     code = "mission_error"
-
-    def __init__(self, reason: str, *, field: str | None = None, code: str | None = None) -> None:
-        super().__init__(reason)
-        self.reason = reason
-        self.field = field
-        if code is not None:
-            self.code = code
 
 
 class MissionRequestInvalid(MissionError):

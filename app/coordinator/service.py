@@ -16,13 +16,13 @@ time-outs of the settings, in the tick's own thread.
 from __future__ import annotations
 
 import collections
+import functools
 import logging
 import math
 import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any, Protocol
 
@@ -36,6 +36,7 @@ from app.coordinator.exceptions import (
     VehicleUnavailable,
 )
 from app.coordinator.intent import timetables_conflict
+from app.coordinator.listeners import Listeners, LoopThread
 from app.coordinator.machine import TERMINAL, MissionState, check_transition
 from app.coordinator.priorities import EMERGENCY_DECLARED_PRIORITY, UnknownMissionType, priority_of
 from app.coordinator.requests import MissionCreate
@@ -171,35 +172,24 @@ class CoordinationManager:
                                      cross_track_m=self.cfg.cross_track_m)
         self.back_tolerances = Tolerances(along_track_m=BACK_FRACTION * self.cfg.along_track_m,
                                           cross_track_m=BACK_FRACTION * self.cfg.cross_track_m)
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mission-tick")
-        self._running: set[str] = set()
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._listeners: list[MissionListener] = []
+        self._loop = LoopThread("mission-monitor", 1.0 / self.cfg.monitor_hz, self.tick_all, workers=workers,
+                                thread_name_prefix="mission-tick", on_late=self._late)
+        self._listeners: Listeners[[str, dict[str, Any]]] = Listeners("mission")
         #: monitoring figures: ticks run, the longest tick, how late the last loop started (s)
         self.stats: dict[str, float] = {"ticks": 0, "max_tick_s": 0.0, "loop_late_s": 0.0, "missions": 0}
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._loop, name="mission-monitor", daemon=True)
-            self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._loop.stop()
 
     def add_listener(self, listener: MissionListener) -> None:
-        with self._lock:
-            self._listeners.append(listener)
+        self._listeners.add(listener)
 
     def remove_listener(self, listener: MissionListener) -> None:
-        with self._lock:
-            if listener in self._listeners:
-                self._listeners.remove(listener)
+        self._listeners.remove(listener)
 
     # ------------------------------------------------------------------ reads
     def get(self, mission_id: str) -> MissionRecord:
@@ -389,14 +379,7 @@ class CoordinationManager:
         return rec
 
     def _announce(self, m: MissionRecord, e: MissionEvent) -> None:
-        public = e.public(m.mission_id)
-        with self._lock:
-            listeners = list(self._listeners)
-        for fn in listeners:
-            try:
-                fn(m.mission_id, public)
-            except Exception:
-                log.exception("mission listener failed")
+        self._listeners.notify(m.mission_id, e.public(m.mission_id))
         try:  # mission events also go on the fleet's event stream, from the vehicle's point of view
             sev = {"warning": Severity.WARNING, "critical": Severity.CRITICAL}.get(e.severity, Severity.INFO)
             self.fleet.record_event(Event(source_kind="cloud", source_id=m.vehicle_id, t_unix_s=e.t_unix_s,
@@ -436,19 +419,8 @@ class CoordinationManager:
             return None
 
     # ------------------------------------------------------------------ the monitoring loop
-    def _loop(self) -> None:
-        period = 1.0 / self.cfg.monitor_hz
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            self.stats["loop_late_s"] = max(0.0, time.monotonic() - next_t)
-            try:
-                self.tick_all()
-            except Exception:
-                log.exception("mission monitor cycle failed")
-            next_t += period
-            if time.monotonic() > next_t + period:  # fell behind: do not try to catch up in a burst
-                next_t = time.monotonic()
-            self._stop.wait(max(0.0, next_t - time.monotonic()))
+    def _late(self, late_s: float) -> None:
+        self.stats["loop_late_s"] = late_s
 
     def tick_all(self) -> int:
         """Start a tick of every open mission whose lease this process holds (those still running their last
@@ -461,15 +433,10 @@ class CoordinationManager:
         self.stats["missions"] = len(open_missions)
         started = 0
         for m in open_missions:
-            with self._lock:
-                if m.mission_id in self._running:
-                    continue
-            if not self.leases.hold(m.mission_id):
+            if self._loop.busy(m.mission_id) or not self.leases.hold(m.mission_id):
                 continue
-            with self._lock:
-                self._running.add(m.mission_id)
-            self._pool.submit(self._run_tick, m.mission_id)
-            started += 1
+            if self._loop.submit(m.mission_id, functools.partial(self._run_tick, m.mission_id)):
+                started += 1
         return started
 
     def _run_tick(self, mission_id: str) -> None:
@@ -482,8 +449,6 @@ class CoordinationManager:
             dt = time.monotonic() - t0
             self.stats["ticks"] += 1
             self.stats["max_tick_s"] = max(self.stats["max_tick_s"], dt)
-            with self._lock:
-                self._running.discard(mission_id)
             m = self.missions.get(mission_id)
             if m is not None and MissionState(m.state) in TERMINAL:
                 self.leases.release(mission_id)

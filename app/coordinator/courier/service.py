@@ -21,6 +21,7 @@ no goal and no visit.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import math
@@ -28,7 +29,6 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, replace
 from typing import Any, Protocol
 
@@ -64,6 +64,7 @@ from app.coordinator.courier.machine import (
     step,
     step_visit,
 )
+from app.coordinator.listeners import Listeners, LoopThread
 from app.coordinator.service import Leases
 from app.settings import Settings
 from app.store import Store
@@ -179,38 +180,27 @@ class CourierManager:
         deployment = hashlib.sha256(settings.resolved_database_url().encode()).hexdigest()[:12]
         self.leases = CourierLeases(redis, owner or f"courier-{uuid.uuid4().hex[:12]}", self.cfg.lease_s,
                                     deployment)
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="courier-tick")
-        self._running: set[str] = set()
-        self._lock = threading.Lock()
+        self._loop = LoopThread("courier-manager", 1.0 / self.cfg.tick_hz, self.tick_all, workers=workers,
+                                thread_name_prefix="courier-tick")
         # read-modify-write of a visit or robot service, one at a time in this process: SQLite (pysqlite)
         # starts its transaction at the first write, so a tablet's Start and a tick could otherwise both
         # read the same state and the later write win (PostgreSQL: the store's row lock does this)
         self._writes = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._listeners: list[CourierListener] = []
+        self._listeners: Listeners[[dict[str, Any]]] = Listeners("courier")
         self.stats: dict[str, float] = {"ticks": 0, "max_tick_s": 0.0}
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._loop, name="courier-manager", daemon=True)
-            self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._loop.stop()
 
     def add_listener(self, fn: CourierListener) -> None:
-        with self._lock:
-            self._listeners.append(fn)
+        self._listeners.add(fn)
 
     def remove_listener(self, fn: CourierListener) -> None:
-        with self._lock:
-            if fn in self._listeners:
-                self._listeners.remove(fn)
+        self._listeners.remove(fn)
 
     # ------------------------------------------------------------------ the directory and robots
     def courier_robot_ids(self) -> list[str]:
@@ -488,19 +478,6 @@ class CourierManager:
                   "was_reason": before[1]})]
 
     # ------------------------------------------------------------------ the loop
-    def _loop(self) -> None:
-        period = 1.0 / self.cfg.tick_hz
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                self.tick_all()
-            except Exception:
-                log.exception("courier cycle failed")
-            next_t += period
-            if time.monotonic() > next_t + period:
-                next_t = time.monotonic()
-            self._stop.wait(max(0.0, next_t - time.monotonic()))
-
     def tick_all(self) -> int:
         """Start a tick of every robot service whose lease this process holds, and the dispatcher's."""
         started = 0
@@ -510,15 +487,10 @@ class CourierManager:
             log.warning("courier robots not read: %s", exc)
             return 0
         for key in [f"robot:{rid}" for rid in ids] + ["dispatch"]:
-            with self._lock:
-                if key in self._running:
-                    continue
-            if not self.leases.hold(key):
+            if self._loop.busy(key) or not self.leases.hold(key):
                 continue
-            with self._lock:
-                self._running.add(key)
-            self._pool.submit(self._run, key)
-            started += 1
+            if self._loop.submit(key, functools.partial(self._run, key)):
+                started += 1
         return started
 
     def _run(self, key: str) -> None:
@@ -533,8 +505,6 @@ class CourierManager:
         finally:
             self.stats["ticks"] += 1
             self.stats["max_tick_s"] = max(self.stats["max_tick_s"], time.monotonic() - t0)
-            with self._lock:
-                self._running.discard(key)
 
     def tick_robot(self, robot_id: str, now: float | None = None) -> None:
         """One step of one robot's service (the caller holds its lease)."""
@@ -665,17 +635,8 @@ class CourierManager:
                 for a in acts if a.kind in ("notify", "alert")]
 
     def _announce(self, events: Sequence[CourierEvent]) -> None:
-        if not events:
-            return
-        with self._lock:
-            listeners = list(self._listeners)
         for e in events:
-            public = e.public()
-            for fn in listeners:
-                try:
-                    fn(public)
-                except Exception:
-                    log.exception("courier listener failed")
+            self._listeners.notify(e.public())
             try:
                 sev = {"warning": Severity.WARNING, "critical": Severity.CRITICAL}.get(e.severity,
                                                                                        Severity.INFO)

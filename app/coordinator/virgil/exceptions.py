@@ -1,18 +1,18 @@
-"""Typed errors of the Virgil service manager (turned into HTTP once, by :mod:`app.api.errors`)."""
+"""Typed errors of the Virgil service manager (turned into HTTP once, by :mod:`app.api.routes.virgil`'s
+``_call``: 404, 409, 422, 504)."""
 
 from __future__ import annotations
+
+from app.coordinator.errors import DomainError
 
 __all__ = ["CatalogueInvalid", "RobotOffline", "UnknownMedia", "UnknownStop", "VirgilError"]
 
 
-class VirgilError(Exception):
-    """Base of the Virgil errors; ``field`` names the request field at fault (None: none)."""
+class VirgilError(DomainError):
+    """Base of the Virgil errors: ``code``, ``field`` (the request field at fault, or None), ``reason``
+    (:class:`~app.coordinator.errors.DomainError`)."""
 
     code = "virgil_error"
-
-    def __init__(self, message: str, field: str | None = None) -> None:
-        super().__init__(message)
-        self.field = field
 
 
 class UnknownStop(VirgilError):

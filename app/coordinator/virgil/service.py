@@ -12,7 +12,6 @@ with ``(robot_id, message)``; ``message["type"]`` is ``"event"`` (a session chan
 
 from __future__ import annotations
 
-import logging
 import math
 import threading
 import time
@@ -21,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from app.coordinator.listeners import Listeners
 from app.coordinator.virgil import session as sm
 from app.coordinator.virgil.catalogue import Catalogue, MediaItem
 from app.coordinator.virgil.exceptions import RobotOffline, VirgilError
@@ -32,8 +32,6 @@ from app.store.virgil import VirgilStore
 from protocol import CommandResult, NavGoal, Pose, RobotServiceCommand, robot_key
 
 __all__ = ["CommandRefused", "GoalNotFree", "VirgilService"]
-
-log = logging.getLogger(__name__)
 
 Listener = Callable[[str, dict[str, Any]], None]
 
@@ -75,7 +73,7 @@ class VirgilService:
         self.command_timeout_s = command_timeout_s
         self._lock = threading.RLock()
         self._cache: dict[str, GuideSession] = {}
-        self._listeners: list[Listener] = []
+        self._listeners: Listeners[[str, dict[str, Any]]] = Listeners("Virgil")
         self._obstacles: dict[str, dict[str, Any]] = {}
         self._obstacles_sent: dict[str, float] = {}
         nav.add_listener(self._on_nav)
@@ -131,22 +129,13 @@ class VirgilService:
 
     # ------------------------------------------------------------------ listeners
     def add_listener(self, f: Listener) -> None:
-        with self._lock:
-            self._listeners.append(f)
+        self._listeners.add(f)
 
     def remove_listener(self, f: Listener) -> None:
-        with self._lock:
-            if f in self._listeners:
-                self._listeners.remove(f)
+        self._listeners.remove(f)
 
     def _tell(self, robot_id: str, message: dict[str, Any]) -> None:
-        with self._lock:
-            listeners = list(self._listeners)
-        for f in listeners:
-            try:
-                f(robot_id, message)
-            except Exception:
-                log.exception("a Virgil listener failed")
+        self._listeners.notify(robot_id, message)
 
     # ------------------------------------------------------------------ commands
     def _online(self, robot_id: str) -> None:

@@ -12,6 +12,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from app.coordinator.listeners import Listeners
 from protocol import Event, NavGoal, RobotControl, RobotPath, RobotScan
 
 __all__ = ["TOPICS", "RobotNavView"]
@@ -28,7 +29,7 @@ class RobotNavView:
         self._state: dict[str, dict[str, Any]] = {}
         self._versions: dict[tuple[str, str], int] = {}
         self._events: dict[str, collections.deque[dict[str, Any]]] = {}
-        self._listeners: list[Listener] = []
+        self._listeners: Listeners[[str, str]] = Listeners("robot navigation")
         self._on_event = on_event
 
     # ---- bus inputs --------------------------------------------------------------------------------------
@@ -61,12 +62,7 @@ class RobotNavView:
             self._state.setdefault(robot_id, {})[topic] = data
             k = (robot_id, topic)
             self._versions[k] = self._versions.get(k, 0) + 1
-            listeners = list(self._listeners)
-        for f in listeners:
-            try:
-                f(robot_id, topic)
-            except Exception:
-                pass
+        self._listeners.notify(robot_id, topic)
 
     def snapshot(self, robot_id: str) -> dict[str, Any]:
         """Everything known of a robot's navigation (``None`` for what has not arrived)."""
@@ -87,10 +83,7 @@ class RobotNavView:
         return (scan or {}).get("map_id") or None
 
     def add_listener(self, f: Listener) -> None:
-        with self._lock:
-            self._listeners.append(f)
+        self._listeners.add(f)
 
     def remove_listener(self, f: Listener) -> None:
-        with self._lock:
-            if f in self._listeners:
-                self._listeners.remove(f)
+        self._listeners.remove(f)

@@ -102,7 +102,7 @@ def _manager(p, owner: str) -> CourierManager:
 
 def _wait_idle(m: CourierManager) -> None:
     deadline = time.monotonic() + 5
-    while m._running and time.monotonic() < deadline:
+    while m._loop.running and time.monotonic() < deadline:
         time.sleep(0.01)
 
 
