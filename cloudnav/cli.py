@@ -211,6 +211,7 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
     driver: Any
     navigator = None
     camera = None
+    static_xy = None
     if args.map:
         import numpy as np
 
@@ -244,6 +245,13 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
                 raise CliError(f"--camera-size {args.camera_size}: WIDTHxHEIGHT, 8-4096 px ({exc})") from None
         navigator = PathNavigator(NavigationParams(planner=LocalPlannerKind(args.local_planner)),
                                   np.random.default_rng(args.seed))
+        from sim.robot.maps import load_map
+
+        # the robot's static map on board (without the --obstacle walls, which it does not know): what
+        # stops a reverse in its laser's blind sector behind
+        static = load_map(map_path)
+        rows, cols = np.nonzero(static.occupied)
+        static_xy = np.stack(static.cell_to_world(rows, cols), axis=1)
     else:
         driver = SimulatedBaseDriver(Pose2D(x, y, th), seed=args.seed)
     agent = RobotAgent(
@@ -258,6 +266,7 @@ def cmd_agent_robot(args: argparse.Namespace) -> int:
         dock_pose=(dock[0], dock[1], dock[2]) if dock else None,
         camera=camera,
         camera_rate_hz=args.camera_rate if args.camera_rate > 0 else 4.0,
+        static_obstacles_xy_m=static_xy,
     )
     agent.warm_up()
     if args.patrol:

@@ -9,9 +9,10 @@ With sensors (a driver that also offers ``latest_scan()`` and ``people_seen()``,
 ``sim.world_driver.WorldDriver``) and a :class:`~agents.ground_robot.follower.PathNavigator`, the agent
 follows the newest global path the cloud sends on ``robot_key(id, "path")`` with the local planner
 (PF-MPEPC by default, its target the path pose at a lookahead, §9.2.2), runs the recovery sequence when
-the planner is blocked, stops when the nearest scan return ahead is closer than the safety distance,
-docks to a dock pose on ``dock``, and publishes its state (``RobotControl``) and a decimated scan
-(``RobotScan``) at ~5 Hz.
+the planner is blocked, stops when the nearest scan return ahead is closer than the safety distance (and,
+driving in reverse, the nearest obstacle behind: scan returns, and the static map in the laser's blind
+sector, see :mod:`agents.ground_robot.velocity_manager`), docks to a dock pose on ``dock``, and publishes
+its state (``RobotControl``) and a decimated scan (``RobotScan``) at ~5 Hz.
 
 With a camera (:class:`~agents.ground_robot.camera.Camera`) it streams JPEG frames on
 ``camera_key(id)`` at ``camera_rate_hz`` (:class:`~agents.ground_robot.camera.CameraStreamer`); ``camera``
@@ -40,11 +41,16 @@ from agents.ground_robot.follower import NavState, NavStep, PathNavigator
 from agents.ground_robot.lights import LightsInput, lights_for
 from agents.ground_robot.recovery import Recovery, RecoveryAction, RecoveryParams
 from agents.ground_robot.velocity_manager import (
+    StopReason,
     VelocityDecision,
     VelocityManagerConfig,
     VelocitySource,
     arbitrate,
+    limit_blind_reverse,
+    nearest_map_obstacle_behind_m,
     nearest_obstacle_ahead_m,
+    nearest_obstacle_behind_m,
+    rear_blind_half_angle_rad,
 )
 from agents.ground_robot.waypoints import FollowerLimits, follow
 from protocol import (
@@ -138,7 +144,11 @@ class RobotAgent:
     """One robot's agent.
 
     ``sensors`` (optional) gives scans and people; ``navigator`` (optional, needs ``sensors``) follows the
-    cloud's paths; ``dock_pose`` is where ``dock`` goes without parameters.
+    cloud's paths; ``dock_pose`` is where ``dock`` goes without parameters. ``static_obstacles_xy_m``
+    (optional, ``(N, 2)``, map frame) are the occupied cell centres of the robot's static map: with them,
+    reverse motion is stopped before what the laser's blind sector behind cannot see (from the localised
+    pose); without them, a robot whose laser has a blind sector behind reverses under teleoperation at most
+    ``velocity_config.blind_reverse_max_mps`` and ``blind_reverse_max_m`` per reverse run.
     """
 
     def __init__(
@@ -165,6 +175,7 @@ class RobotAgent:
         people_range_m: float = 5.5,
         camera: Camera | None = None,
         camera_rate_hz: float = 4.0,
+        static_obstacles_xy_m: Any = None,
     ) -> None:
         self.robot_id = robot_id
         self.driver = driver
@@ -190,6 +201,9 @@ class RobotAgent:
         self.docking = DockingController(docking)
         self.recovery = Recovery(recovery)
         self.robot_radius_m = robot_radius_m
+        self.static_obstacles_xy_m = (None if static_obstacles_xy_m is None
+                                      else np.asarray(static_obstacles_xy_m, dtype=float).reshape(-1, 2))
+        self._reverse_from: tuple[float, float] | None = None  # where the blind reverse run began
         self.people_range_m = people_range_m
         self._following_path = False
         self._path_seq: tuple[str, int] | None = None
@@ -408,10 +422,28 @@ class RobotAgent:
                         self.navigator.clear_path()
             elif source is VelocitySource.LOCAL_PLANNER:
                 source = self._source = VelocitySource.IDLE
-        nearest = None
+        nearest = behind = None
+        limited = False
         if scan is not None:
             nearest = nearest_obstacle_ahead_m(scan.scan.ranges_m, scan.scan.angles_rad, self.robot_radius_m)
-        decision = arbitrate(source, v, w, self.link.state, nearest, self.velocity_config)
+            behind = nearest_obstacle_behind_m(scan.scan.ranges_m, scan.scan.angles_rad, self.robot_radius_m)
+            blind = rear_blind_half_angle_rad(scan.scan.angles_rad)
+            if blind > 0.05 and self.static_obstacles_xy_m is not None:  # the blind sector: the static map
+                m = nearest_map_obstacle_behind_m(self.static_obstacles_xy_m, pose, self.robot_radius_m,
+                                                  blind)
+                behind = m if behind is None else (behind if m is None else min(behind, m))
+            elif blind > 0.05 and source is VelocitySource.TELEOP and v < 0.0:  # blind behind, no map
+                if self._reverse_from is None:
+                    self._reverse_from = (pose[0], pose[1])
+                run_m = math.hypot(pose[0] - self._reverse_from[0], pose[1] - self._reverse_from[1])
+                v_lim = limit_blind_reverse(v, run_m, self.velocity_config)
+                limited = v_lim == 0.0
+                v = v_lim
+        if not (source is VelocitySource.TELEOP and v < 0.0) and not limited:
+            self._reverse_from = None  # a forward, turn-only or stop command ends the reverse run
+        decision = arbitrate(source, v, w, self.link.state, nearest, self.velocity_config, behind)
+        if limited and decision.stop_reason is None:
+            decision = VelocityDecision(0.0, decision.w_radps, source, StopReason.REVERSE_LIMIT)
         self.driver.command_velocity(decision.v_mps, decision.w_radps)
         self._decision = decision
         if nav_tick:

@@ -10,6 +10,7 @@ channel.
 from __future__ import annotations
 
 import base64
+import functools
 import io
 import itertools
 import json
@@ -75,10 +76,15 @@ def _session(system: System) -> dict:
     return r.json()
 
 
+@functools.cache
+def _clearance_field() -> tuple:
+    g = load_map(MAP_YAML)
+    return g, distance_transform_edt(~g.occupied) * g.resolution_m
+
+
 def _clearance_m(x: float, y: float) -> float:
     """Distance (m) from a point to the nearest occupied cell of the museum map."""
-    g = load_map(MAP_YAML)
-    dist = distance_transform_edt(~g.occupied) * g.resolution_m
+    g, dist = _clearance_field()
     row, col = g.world_to_cell(np.array([x]), np.array([y]))
     return float(dist[row[0], col[0]])
 
@@ -239,6 +245,64 @@ def test_teleoperation_toward_a_wall_stops_before_it_and_stop_stops_at_once(muse
         assert guide.named("stopped")
     finally:
         guide.close()
+
+
+def _turn_to(system: System, target: float) -> dict:
+    """Teleoperation in place until the heading is within 0.1 rad of ``target``; the last telemetry."""
+    tel = _telemetry(system)
+    t_turn = time.monotonic()
+    while True:
+        err = math.atan2(math.sin(target - tel["theta_rad"]), math.cos(target - tel["theta_rad"]))
+        if abs(err) < 0.1 or time.monotonic() - t_turn > 30:
+            return tel
+        system.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop",
+                         json={"v_mps": 0.0, "w_radps": math.copysign(0.4, err),
+                               "duration_s": min(1.0, abs(err) / 0.4)})
+        time.sleep(0.3)
+        tel = _telemetry(system)
+
+
+def test_teleoperation_in_reverse_toward_a_wall_stops_before_it(museum):
+    """The laser sees 270 deg: straight behind, the agent's static map (from the localised pose) stops it."""
+    tel = _telemetry(museum)
+
+    def wall_within_m(h: float) -> float:  # distance to the first wall along heading h (inf: none in 6 m)
+        return next((d for d in np.arange(0.0, 6.0, 0.05)
+                     if _clearance_m(tel["x_m"] + d * math.cos(h), tel["y_m"] + d * math.sin(h)) < 0.05),
+                    math.inf)
+
+    # turn the robot's back to the nearest wall, so that reversing drives into it
+    towards = min(np.arange(-math.pi, math.pi, math.pi / 18), key=wall_within_m)
+    assert wall_within_m(towards) < 6.0, "no wall within 6 m of the robot in any direction"
+    tel = _turn_to(museum, math.atan2(math.sin(towards + math.pi), math.cos(towards + math.pi)))
+    back = tel["theta_rad"] + math.pi
+    behind = [_clearance_m(tel["x_m"] + d * math.cos(back), tel["y_m"] + d * math.sin(back))
+              for d in np.arange(0.0, 6.0, 0.05)]
+    assert min(behind) < 0.05, "a wall lies within 6 m behind"  # the test reverses into something
+    start = (tel["x_m"], tel["y_m"])
+    t0 = time.monotonic()
+    stopped = None
+    while time.monotonic() - t0 < 40:  # as the guide page: 1.0 s steps every 0.6 s while held
+        r = museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop",
+                             json={"v_mps": -0.3, "w_radps": 0.0, "duration_s": 1.0})
+        assert r.status_code == 200, r.text
+        time.sleep(0.6)
+        tel = _telemetry(museum)
+        if tel["stop_reason"] == "obstacle" and abs(tel["v_mps"]) < 0.01:
+            stopped = tel
+            break
+    assert stopped is not None, "the velocity manager never stopped the reverse"
+    for _ in range(2):  # keep pushing backwards: still stopped
+        museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/teleop", json={"v_mps": -0.3, "duration_s": 1.0})
+        time.sleep(0.6)
+    tel = _telemetry(museum)
+    wall = _clearance_m(tel["x_m"], tel["y_m"])
+    backed = math.hypot(tel["x_m"] - start[0], tel["y_m"] - start[1])
+    print(f"virgil: reverse teleoperation stopped after {backed:.2f} m, {time.monotonic() - t0:.1f} s, "
+          f"centre {wall:.2f} m from the wall (robot radius {RADIUS_M} m, clearance {wall - RADIUS_M:.2f} m)")
+    assert backed > 0.1  # it did reverse
+    assert wall > RADIUS_M and abs(tel["v_mps"]) < 0.02
+    museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/stop")
 
 
 def test_pan_turns_the_camera_and_the_initial_pose_reaches_the_localisation(museum):

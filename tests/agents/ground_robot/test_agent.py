@@ -31,8 +31,10 @@ DT = 0.05  # the agent's 20 Hz control period; the world steps at the same rate
 
 
 class Rig:
-    def __init__(self, start=(1.0, 2.0, 0.0), obstacles=(), dock=None) -> None:
+    def __init__(self, start=(1.0, 2.0, 0.0), obstacles=(), dock=None, static_map=False) -> None:
         grid = grid_from_rectangles(12.0, 4.0, 0.05, list(obstacles), wall_thickness_m=0.1)
+        rows, cols = np.nonzero(grid.occupied)
+        static_xy = np.stack(grid.cell_to_world(rows, cols), axis=1) if static_map else None
         lidar = Lidar(LidarConfig(n_beams=271, range_max_m=5.5))
         world = RobotWorld(grid, DiffDriveBase(Pose2D(*start)), lidar, np.random.default_rng(0),
                            robot_radius_m=0.25, dt_s=DT)
@@ -42,7 +44,7 @@ class Rig:
                             np.random.default_rng(1))
         self.agent = RobotAgent("r1", self.driver, AgentLinkConfig(kind="robot", agent_id="r1"),
                                 map_id="room", clock=lambda: self.t, sensors=self.driver, navigator=nav,
-                                dock_pose=dock)
+                                dock_pose=dock, static_obstacles_xy_m=static_xy)
         self.set_link(LinkState.CONNECTED)
 
     def set_link(self, state: LinkState) -> None:
@@ -114,6 +116,50 @@ def test_safety_stop_on_a_close_obstacle_ahead_and_teleop_still_turns() -> None:
     assert rig.driver.collisions == 0
     gap = 3.0 - rig.pose().x_m - 0.25
     assert 0.0 < gap < 0.35  # stopped close to, but not into, the wall
+
+
+def _teleop(rig: Rig, v: float, w: float = 0.0, duration_s: float = 20.0) -> None:
+    ack = rig.agent.handle_command(CommandRequest(name="velocity", params={"v_mps": v, "w_radps": w,
+                                                                          "duration_s": duration_s},
+                                                  issued_unix_s=0.0))
+    assert ack.result is CommandResult.ACCEPTED
+
+
+# a pillar 0.2 m wide straight behind the robot, at x = 0.9: in the laser's 90 deg blind sector
+PILLAR = (0.7, 1.9, 0.9, 2.1)
+
+
+def test_reverse_teleop_stops_before_a_pillar_in_the_blind_sector_on_the_static_map() -> None:
+    rig = Rig(start=(2.0, 2.0, 0.0), obstacles=[PILLAR], static_map=True)
+    _teleop(rig, -0.4)
+    d = rig.run(15.0, until=lambda d: d.stop_reason is StopReason.OBSTACLE)
+    assert d.stop_reason is StopReason.OBSTACLE and d.v_mps == 0.0
+    rig.run(2.0)  # still pushing backwards: held
+    gap = rig.pose().x_m - 0.25 - 0.9
+    assert rig.driver.collisions == 0 and 0.0 < gap < 0.3, gap
+    _teleop(rig, 0.0, 0.5, 2.0)  # turning in place stays allowed
+    th0 = rig.pose().theta_rad
+    rig.run(1.5)
+    assert abs(rig.pose().theta_rad - th0) > 0.3 and rig.driver.collisions == 0
+
+
+def test_reverse_teleop_without_a_static_map_is_limited_per_run() -> None:
+    rig = Rig(start=(2.0, 2.0, 0.0), obstacles=[PILLAR])  # the scan never sees the pillar
+    _teleop(rig, -0.4)
+    rig.run(1.0)
+    assert rig.driver.truth().velocity[0] == pytest.approx(-0.15, abs=0.01)
+    d = rig.run(10.0, until=lambda d: d.stop_reason is StopReason.REVERSE_LIMIT)
+    assert d.stop_reason is StopReason.REVERSE_LIMIT and rig.agent.telemetry().stop_reason == "reverse_limit"
+    rig.run(2.0)
+    assert 1.64 < rig.pose().x_m < 1.72 and rig.driver.collisions == 0  # 0.3 m run + braking
+    _teleop(rig, -0.4)  # a new command of the same run: still held
+    rig.run(1.0)
+    assert rig.pose().x_m > 1.64
+    _teleop(rig, 0.1, 0.0, 0.5)  # forward: the run ends, the next reverse may go 0.3 m again
+    rig.run(1.0)
+    _teleop(rig, -0.4)
+    rig.run(10.0)
+    assert rig.pose().x_m < 1.5 and rig.driver.collisions == 0
 
 
 def test_degraded_link_stops_path_following_and_it_resumes() -> None:
