@@ -10,10 +10,11 @@ back, the service takes a returning robot for the next visit), with short time-o
   the corridor to Room 1.02, and ``robot-low`` docked at dock-2 with its battery at 15 % (below the 20 %
   threshold): Start never pressed, paused never resumed, declined, no answer, the low battery, people and
   obstacles, an API restart mid-escort.
-* ``TestTwoRobots``: a directory variant whose second dock is near the reception (``DOCK_NEAR``: the carried
-  dock-2, at (1.9, 0.8), could not reach the ready pose in these runs: the navigator kept answering no path),
-  ``robot-near`` there (1.1 m from the ready pose) with Room 1.01 closed in its world (walls around the
-  office: ``--obstacle``), ``robot-a`` at dock-1 (1.6 m): two visitors at once, the closed door.
+* ``TestTwoRobots``: a directory variant whose second dock is near the reception (``DOCK_NEAR``, so that
+  the nearest robot is not the one at dock-1; the carried dock-2 was first at
+  (1.9, 0.8), behind furniture whose gaps are 0.71 m, where the navigator answered no path: it moved to
+  (3.45, 3.95)), ``robot-near`` there (1.1 m from the ready pose) with Room 1.01 closed in its world (walls
+  around the office: ``--obstacle``), ``robot-a`` at dock-1 (1.6 m): two visitors at once, the closed door.
 
 The states are read from GET /api/v1/courier/events (one sequence for the whole service).
 """
@@ -33,7 +34,7 @@ from tests.integration.conftest import System, wait_until
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(420)]
 
 DOCK1 = (-1.1, 7.3, 0.0)  # data/courier/directory.json
-DOCK2 = (1.9, 0.8, 0.0)
+DOCK2 = (3.45, 3.95, 1.570796)
 READY = (0.5, 7.3)
 BRUNO = ("bruno-ferri", (4.3, 4.6))  # Room 1.02, ~4.6 m from the ready pose
 ADA = ("ada-lindqvist", (4.0, 8.2))  # Room 1.01, ~3.6 m

@@ -226,7 +226,7 @@ def test_main_story_register_accept_ready_start_escort_arrive_return_dock(courie
 def test_tablet_tokens_are_bound_to_their_robot_and_reset_is_for_operators(courier):
     c = courier.client
     courier.add("robot-1")
-    courier.add("robot-2", pose=(1.9, 0.8, 0.0))
+    courier.add("robot-2", pose=(3.45, 3.95, 1.570796))
     c.get("/api/v1/courier/robots", headers=bearer())
     tablet2 = issue_token(c.app.state.store, "courier-tablet:robot-2", Role.SERVICE)[0]
     _error(c.post("/api/v1/courier/robots/robot-1/home", headers=bearer(tablet2)), 403, "wrong_device")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.coordinator.courier.directory import DirectoryError, dock_for, load_directory, parse_directory
@@ -25,6 +26,32 @@ def test_the_carried_directory_loads_and_every_pose_is_free_on_the_office_map():
     assert len({p.person_id for p in d.people}) == len(d.people)
     assert d.person("bruno-ferri") is not None and d.person("nobody") is None
     assert d.public()["people"][0].keys() == {"id", "name", "office", "pose"}
+
+
+def test_every_dock_reaches_the_reception_through_passages_the_robot_can_drive():
+    """The robot (0.25 m) leaves its dock for the ready pose through no gap narrower than 0.9 m (clearance
+    0.45 m from the occupied and unknown cells). The first dock-2, (1.9, 0.8), sat behind a row of furniture
+    whose gaps are 0.71 m (clearance 0.354 m): the navigator's 0.30 m inflation left a one-cell ridge its
+    RRT* did not find ("no path"), and a path planned at 0.25 m stalled the local planner in the gap."""
+    from scipy.ndimage import distance_transform_edt, label
+
+    from app.navigator.robots.maps import load_map
+
+    d = load_directory(DIRECTORY, MAPS)
+    m = load_map(MAPS, d.map_id)
+    clearance = distance_transform_edt(~(m.occupied | ~m.free)) * m.resolution_m
+    lab, _ = label(clearance > 0.45)
+
+    def region(x: float, y: float) -> int:
+        row, col = m.frame.local_to_cell(np.array([x]), np.array([y]))
+        return int(lab[row[0], col[0]])
+
+    reception = region(d.ready[0], d.ready[1])
+    assert reception > 0
+    for k in d.docks:
+        assert region(k.pose[0], k.pose[1]) == reception, k.dock_id
+        assert region(k.pre_dock[0], k.pre_dock[1]) == reception, k.dock_id
+    assert region(1.9, 0.8) not in (0, reception)  # the first dock-2: cut off at this clearance
 
 
 def _doc() -> dict:

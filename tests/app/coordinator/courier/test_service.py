@@ -108,7 +108,7 @@ def _wait_idle(m: CourierManager) -> None:
 
 def test_exactly_one_replica_ticks_each_robot_service_and_the_dispatcher(parts):
     parts.fleet.add("r1")
-    parts.fleet.add("r2", pose=(1.9, 0.8, 0.0))
+    parts.fleet.add("r2", pose=(3.45, 3.95, 1.570796))
     a, b = _manager(parts, "replica-a"), _manager(parts, "replica-b")
     try:
         assert a.tick_all() == 3  # robot:r1, robot:r2, dispatch
@@ -192,7 +192,7 @@ def test_a_robot_first_seen_away_from_its_dock_is_sent_to_it(parts):
     m = _manager(parts, "a")
     m.tick_robot("r1")
     assert m.store.get_robot("r1").state == "returning"
-    assert parts.nav.goals == [("r1", (2.7, 0.8, 0.0), "courier")]  # dock-2's pre-dock pose: the nearest
+    assert parts.nav.goals == [("r1", (3.45, 4.75, 1.570796), "courier")]  # dock-2's pre-dock pose: the nearest
     m.stop()
 
 

@@ -212,3 +212,30 @@ def test_courier_goal_on_a_real_office_map(datasets):
     p = out.paths[0]
     assert p.status == "active" and p.planner == "courier_dynamic"
     assert space.path_valid(np.array(p.waypoints_xy_m))
+
+
+def test_courier_plans_from_dock_2_to_the_reception_and_back_on_the_office_map(datasets):
+    """The carried directory's dock-2 and ready pose with the navigator's defaults (0.30 m inflation, the 1 s
+    Courier RRT* then the dynamic loop): an active path within three loops, for every seed, both ways."""
+    import json
+
+    doc = json.loads((datasets / "courier" / "directory.json").read_text())
+    dock = next(d["pose"] for d in doc["docks"] if d["id"] == "dock-2")
+    ready = doc["reception"]["ready"]
+    pre = (dock["x_m"] + 0.8 * math.cos(dock["theta_rad"]), dock["y_m"] + 0.8 * math.sin(dock["theta_rad"]))
+    m = load_map(datasets / "maps", "g4s_office")
+    space = SearchSpace.from_map(m, R_ROBOT)
+    lengths = []
+    for seed in range(3):
+        for start, end in (((dock["x_m"], dock["y_m"]), (ready["x_m"], ready["y_m"])),
+                           ((ready["x_m"], ready["y_m"]), pre)):
+            core = NavigatorCore(lambda mid: m, NavigatorParams(), np.random.default_rng(seed))
+            core.on_scan(scan((start[0], start[1], 0.0), map_id="g4s_office"), 0.0)
+            core.on_goal(goal(end[0], end[1], planner="courier"), 0.0)
+            paths = [p for k in range(3) for p in core.tick(0.2 * (k + 1)).paths if p.status == "active"]
+            assert paths, (seed, start, end)
+            wp = np.array(paths[0].waypoints_xy_m)
+            assert space.path_valid(wp) and math.dist(wp[-1], end) < 0.05
+            lengths.append(float(np.hypot(*np.diff(wp, axis=0).T).sum()))
+    print(f"dock-2 <-> reception: {min(lengths):.2f}-{max(lengths):.2f} m")
+    assert max(lengths) < 6.0  # straight distances 4.25 m (dock-2) and 3.9 m (pre-dock)
