@@ -192,7 +192,8 @@ def test_a_robot_first_seen_away_from_its_dock_is_sent_to_it(parts):
     m = _manager(parts, "a")
     m.tick_robot("r1")
     assert m.store.get_robot("r1").state == "returning"
-    assert parts.nav.goals == [("r1", (3.45, 4.75, 1.570796), "courier")]  # dock-2's pre-dock pose: the nearest
+    # dock-2's pre-dock pose: the nearest
+    assert parts.nav.goals == [("r1", (3.45, 4.75, 1.570796), "courier")]
     m.stop()
 
 
