@@ -23,8 +23,11 @@ Routes (all under ``/api/v1/virgil``)::
 The channel sends a snapshot (session, catalogue, obstacle panel for the guide, the camera's addresses), then
 ``{"type": "event", "name": "goal.sent" | "goal.reached" | "teleop" | "stopped" | "pose.set" |
 "camera.pointed" | "screen.changed", "session": ...}`` to both apps and ``{"type": "obstacles", ...}``
-(at most 2 Hz) to the guide. Errors: 404 unknown robot, stop or media; 409 robot offline or refusing; 422
-naming the field; 504 no answer from the robot.
+(at most 2 Hz) to the guide. Every event carries the session's ``seq``; each client gets each once, in
+``seq`` order, whichever API replica handled the command (the store keeps the messages, the channel polls
+it; ``session.changed`` to a client further behind than the store keeps). Errors: 404 unknown robot, stop
+or media; 409 robot offline or refusing, or ``session_busy`` when other replicas kept changing the session
+under a command; 422 naming the field; 504 no answer from the robot.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 from fastapi import APIRouter, Depends, FastAPI, Query, Request, Response, WebSocket
+from fastapi.concurrency import run_in_threadpool
 from starlette.exceptions import WebSocketException
 
 from app.api.audit import audited
@@ -61,7 +65,7 @@ from app.api.schemas.virgil import (
 from app.api.streaming import Deltas, StreamSource, serve_stream
 from app.coordinator.virgil import Catalogue, parse_catalogue
 from app.coordinator.virgil.exceptions import RobotOffline, UnknownMedia, UnknownStop, VirgilError
-from app.coordinator.virgil.service import CommandRefused, GoalNotFree, VirgilService
+from app.coordinator.virgil.service import CommandRefused, GoalNotFree, SessionBusy, VirgilService
 from app.navigator.robots.maps import MapError, load_map
 from app.store.virgil import VirgilStore
 
@@ -121,7 +125,7 @@ def _call(action: Callable[[], T]) -> T:
         return action()
     except (UnknownStop, UnknownMedia) as exc:
         raise ApiError(404, exc.code, str(exc), field=exc.field) from None
-    except RobotOffline as exc:
+    except (RobotOffline, SessionBusy) as exc:
         raise ApiError(409, exc.code, str(exc), field=exc.field) from None
     except GoalNotFree as exc:
         raise ApiError(422, exc.code, str(exc), field=exc.field) from None
@@ -248,12 +252,29 @@ def post_screen(robot_id: str, body: VirgilScreenCreate, request: Request, fleet
 
 # ------------------------------------------------------------------------------------------ channel
 class VirgilChannel(StreamSource):
-    """Snapshot, then the session's events (both apps) and the obstacle panel (the guide, at most 2 Hz)."""
+    """Snapshot, then the session's events (both apps) and the obstacle panel (the guide, at most 2 Hz).
+
+    Replica-safe: every session change is stored with its message, keyed by the session's ``seq``
+    (:class:`~app.store.virgil.VirgilStore`). The service of this process wakes the channel with its own
+    changes; every ``poll_s`` (0.5 s) the channel reads the stored ``seq`` and, when it moved past the last
+    one this client got (a change made through another API replica), sends the stored messages after it.
+    Events go out in ``seq`` order, each once: a message at or below the client's ``seq`` is dropped (the
+    snapshot or the store already gave it), and one that skips a ``seq`` (two changes told out of order)
+    sends the missing ones from the store first. A client so far behind that the store no longer keeps the
+    messages between gets one ``session.changed`` event with the session as it is now.
+
+    The obstacle panel is not replicated: it comes from the live scan the fleet of *this* process receives
+    (every replica hosting the bus gets it), through the service's listeners only.
+    """
+
+    poll_s = 0.5
 
     def __init__(self, service: VirgilService, robot_id: str, app: str) -> None:
         self.service, self.robot_id, self.app = service, robot_id, app
         self.pending: collections.deque[dict[str, Any]] = collections.deque(maxlen=200)
         self._wake: Callable[[], None] = lambda: None
+        self.seq = 0  # the session's seq this client has seen
+        self._polled = 0.0  # time.monotonic() of the last look at the store
 
     def _on_message(self, robot_id: str, message: dict[str, Any]) -> None:
         if robot_id != self.robot_id or (message["type"] == "obstacles" and self.app != "guide"):
@@ -268,12 +289,14 @@ class VirgilChannel(StreamSource):
     def unsubscribe(self) -> None:
         self.service.remove_listener(self._on_message)
 
-    async def snapshot(self) -> dict[str, Any]:
+    def _snapshot(self) -> dict[str, Any]:
         s = self.service
         c = s.catalogue
+        session = s.session(self.robot_id)
+        self.seq, self._polled = session.seq, time.monotonic()
         return {
             "type": "snapshot", "app": self.app, "robot_id": self.robot_id, "t_unix_s": time.time(),
-            "session": s.public(s.session(self.robot_id)),
+            "session": s.public(session),
             "obstacles": s.obstacles(self.robot_id) if self.app == "guide" else None,
             "catalogue": {"map_id": c.map_id, "stops": [st.stop_id for st in c.stops],
                           "media": [s.media_public(m) for m in c.media]},
@@ -281,11 +304,42 @@ class VirgilChannel(StreamSource):
                        "stream": f"/api/v1/robots/{self.robot_id}/camera"},
         }
 
-    async def deltas(self) -> Deltas:
-        out = Deltas()
+    async def snapshot(self) -> dict[str, Any]:
+        return await run_in_threadpool(self._snapshot)
+
+    def _deltas(self) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        gap = False
         while self.pending:
-            out.messages.append(self.pending.popleft())
+            m = self.pending.popleft()
+            if m["type"] != "event":
+                out.append(m)
+            elif gap or int(m["seq"]) <= self.seq:
+                continue  # already sent, or the store gives it below, in order
+            elif int(m["seq"]) == self.seq + 1:
+                out.append(m)
+                self.seq += 1
+            else:
+                gap = True
+        now = time.monotonic()
+        if gap or now - self._polled >= 0.9 * self.poll_s:
+            self._polled = now
+            store = self.service.sessions
+            if store.seq(self.robot_id) > self.seq:
+                missed = store.events(self.robot_id, self.seq)
+                if not missed or int(missed[0]["seq"]) != self.seq + 1:  # beyond what the store keeps
+                    session = self.service.session(self.robot_id)
+                    missed = [{"type": "event", "name": "session.changed", "robot_id": self.robot_id,
+                               "seq": session.seq, "t_unix_s": session.updated_unix_s, "data": {},
+                               "session": self.service.public(session)}]
+                for m in missed:
+                    if int(m["seq"]) > self.seq:
+                        out.append(m)
+                        self.seq = int(m["seq"])
         return out
+
+    async def deltas(self) -> Deltas:
+        return Deltas(messages=await run_in_threadpool(self._deltas))
 
 
 @router.websocket("/channel")

@@ -4,6 +4,11 @@ initial pose and camera commands (to the on-board agent, whose velocity manager 
 obstacles), keeps a guide session per robot in the store, and tells the apps (guide device, wide screen)
 what changed.
 
+Replicas: several API processes may serve the same store. The session is read back from the store whenever
+its ``seq`` moved (another replica changed it), a change is written only over the session it was computed
+from (else it is computed again from the stored one), and the message each change tells the apps is stored
+with it (``virgil_events``), so the apps' channel of every replica can send it (``app.api.routes.virgil``).
+
 I/O through what it is given: the fleet (presence, commands over the bus), the robot navigation view (paths
 and scans of the robots, for goal reached and the obstacle panel), the session store. Listeners are called
 with ``(robot_id, message)``; ``message["type"]`` is ``"event"`` (a session change, to every app) or
@@ -28,12 +33,13 @@ from app.coordinator.virgil.obstacles import obstacle_panel
 from app.coordinator.virgil.session import GuideSession, SessionEvent
 from app.fleet.service import FleetService
 from app.navigator.robots.view import RobotNavView
-from app.store.virgil import VirgilStore
+from app.store.virgil import SessionConflict, VirgilStore
 from protocol import CommandResult, NavGoal, Pose, RobotServiceCommand, robot_key
 
-__all__ = ["CommandRefused", "GoalNotFree", "VirgilService"]
+__all__ = ["CommandRefused", "GoalNotFree", "SessionBusy", "VirgilService"]
 
 Listener = Callable[[str, dict[str, Any]], None]
+Transition = Callable[[GuideSession], tuple[GuideSession, list[SessionEvent]]]
 
 #: the longest teleoperation step the guide device may ask (it repeats the command while a button is held)
 MAX_TELEOP_S = 3.0
@@ -53,6 +59,12 @@ class GoalNotFree(VirgilError):
     """A goal outside the map or not on a free cell (422)."""
 
     code = "goal_not_free"
+
+
+class SessionBusy(VirgilError):
+    """Other replicas kept changing the session while this change was being written (409)."""
+
+    code = "session_busy"
 
 
 class VirgilService:
@@ -85,25 +97,41 @@ class VirgilService:
 
     # ------------------------------------------------------------------ sessions
     def session(self, robot_id: str) -> GuideSession:
-        """The robot's guide session (the stored one after a restart; a new one if none)."""
+        """The robot's guide session (the stored one after a restart or another replica's change: its
+        ``seq`` is read each time, the session when it moved; a new one if none)."""
         with self._lock:
             s = self._cache.get(robot_id)
-            if s is None:
+            if s is None or self.sessions.seq(robot_id) > s.seq:
                 data = self.sessions.get(robot_id)
                 s = GuideSession.from_public(data) if data is not None else GuideSession(robot_id)
                 self._cache[robot_id] = s
             return s
 
-    def _apply(self, robot_id: str, change: tuple[GuideSession, list[SessionEvent]]) -> GuideSession:
-        ns, events = change
-        with self._lock:
-            self._cache[robot_id] = ns
-            self.sessions.put(robot_id, ns.seq, ns.public())
-        for ev in events:
-            self._tell(robot_id, {"type": "event", "name": ev.name, "robot_id": robot_id, "seq": ns.seq,
-                                  "t_unix_s": ns.updated_unix_s, "data": ev.data,
-                                  "session": self.public(ns)})
-        return ns
+    def _apply(self, robot_id: str, transition: Transition, attempts: int = 5) -> GuideSession:
+        """Apply ``transition`` to the stored session and store the result with its message (one per change,
+        keyed by the new ``seq``), then tell the listeners. When another replica wrote first, the transition
+        runs again on its session (:class:`SessionBusy` after ``attempts``)."""
+        for _ in range(attempts):
+            with self._lock:
+                s = self.session(robot_id)
+                ns, events = transition(s)
+                if ns is s:
+                    return s
+                if len(events) > 1:  # pragma: no cover - every transition tells at most one event
+                    raise ValueError("a session change tells at most one event")
+                message = ({"type": "event", "name": events[0].name, "robot_id": robot_id, "seq": ns.seq,
+                            "t_unix_s": ns.updated_unix_s, "data": events[0].data,
+                            "session": self.public(ns)} if events else None)
+                try:
+                    self.sessions.put(robot_id, ns.seq, ns.public(), message, after_seq=s.seq)
+                except SessionConflict:
+                    self._cache.pop(robot_id, None)
+                    continue
+                self._cache[robot_id] = ns
+            if message is not None:
+                self._tell(robot_id, message)
+            return ns
+        raise SessionBusy(f"the session of robot '{robot_id}' kept changing under this command; try again")
 
     def public(self, s: GuideSession) -> dict[str, Any]:
         """A session as the apps see it (the screen's item with its address)."""
@@ -172,13 +200,16 @@ class VirgilService:
                     raise GoalNotFree(f"goal ({x_m:g}, {y_m:g}) m is on a cell that is {cls} in map "
                                       f"'{self.catalogue.map_id}'", field="x_m")
         now = time.time()
+
+        def change(s: GuideSession) -> tuple[GuideSession, list[SessionEvent]]:
+            return sm.go_to(s, x_m or 0.0, y_m or 0.0, theta_rad, now, stop)
+
         with self._lock:
-            ns, events = sm.go_to(self.session(robot_id), x_m or 0.0, y_m or 0.0, theta_rad, now, stop)
-            g = ns.goal
+            g = change(GuideSession(robot_id))[0].goal  # where the robot goes does not depend on the session
             assert g is not None
             self._nav(NavGoal(robot_id=robot_id, action="goal", planner="dynamic", issued_unix_s=now,
                               goal=Pose(x_m=g.x_m, y_m=g.y_m, theta_rad=g.theta_rad)))
-            return self._apply(robot_id, (ns, events))
+            return self._apply(robot_id, change)
 
     def teleoperate(self, robot_id: str, v_mps: float, w_radps: float, duration_s: float) -> GuideSession:
         """Move by hand for ``duration_s`` (at most :data:`MAX_TELEOP_S`): the cloud's goal is cancelled and
@@ -191,9 +222,7 @@ class VirgilService:
                 self._nav(NavGoal(robot_id=robot_id, action="stop", issued_unix_s=now))
         self._command(robot_id, "velocity", {"v_mps": v_mps, "w_radps": w_radps,
                                              "duration_s": min(duration_s, MAX_TELEOP_S)})
-        with self._lock:
-            s = self.session(robot_id)
-            return self._apply(robot_id, sm.teleoperate(s, v_mps, w_radps, duration_s, now))
+        return self._apply(robot_id, lambda s: sm.teleoperate(s, v_mps, w_radps, duration_s, now))
 
     def stop(self, robot_id: str) -> GuideSession:
         """Stop at once: the agent first (its velocity manager goes idle), then the cloud's goal."""
@@ -201,8 +230,7 @@ class VirgilService:
         self._command(robot_id, "stop", {})
         now = time.time()
         self._nav(NavGoal(robot_id=robot_id, action="stop", issued_unix_s=now))
-        with self._lock:
-            return self._apply(robot_id, sm.stop(self.session(robot_id), now))
+        return self._apply(robot_id, lambda s: sm.stop(s, now))
 
     def set_initial_pose(self, robot_id: str, x_m: float, y_m: float, theta_rad: float) -> GuideSession:
         """Re-initialise the robot's localisation where the guide says it is."""
@@ -216,34 +244,35 @@ class VirgilService:
             if s.goal is not None and s.goal.status is sm.GoalStatus.ACTIVE:
                 self._nav(NavGoal(robot_id=robot_id, action="stop", issued_unix_s=time.time()))
         self._command(robot_id, RobotServiceCommand.SET_POSE.value, {"x_m": x_m, "y_m": y_m, "theta_rad": th})
-        with self._lock:
-            s = self.session(robot_id)
-            return self._apply(robot_id, sm.set_initial_pose(s, x_m, y_m, th, time.time()))
+        now = time.time()
+        return self._apply(robot_id, lambda s: sm.set_initial_pose(s, x_m, y_m, th, now))
 
     def point_camera(self, robot_id: str, pan_rad: float, tilt_rad: float) -> GuideSession:
         """Pan/tilt the camera."""
         self._online(robot_id)
         self._command(robot_id, RobotServiceCommand.CAMERA.value, {"pan_rad": pan_rad, "tilt_rad": tilt_rad})
-        with self._lock:
-            s = self.session(robot_id)
-            return self._apply(robot_id, sm.point_camera(s, pan_rad, tilt_rad, time.time()))
+        now = time.time()
+        return self._apply(robot_id, lambda s: sm.point_camera(s, pan_rad, tilt_rad, now))
 
     def show(self, robot_id: str, media_id: str | None) -> GuideSession:
         """Put a multimedia item on the wide screen (None: clear it). Needs no robot link."""
         item = self.catalogue.item(media_id) if media_id is not None else None
-        with self._lock:
-            return self._apply(robot_id, sm.show(self.session(robot_id), item, time.time()))
+        now = time.time()
+        return self._apply(robot_id, lambda s: sm.show(s, item, now))
 
     # ------------------------------------------------------------------ feedback
     def _goal_done(self, robot_id: str, x_m: float | None, y_m: float | None, tol_m: float = 0.05) -> None:
-        with self._lock:
-            s = self.session(robot_id)
+        now = time.time()
+
+        def reached(s: GuideSession) -> tuple[GuideSession, list[SessionEvent]]:
             g = s.goal
             if g is None or g.status is not sm.GoalStatus.ACTIVE:
-                return
+                return s, []
             if x_m is None or y_m is None or math.hypot(g.x_m - x_m, g.y_m - y_m) > tol_m:
-                return  # another goal (e.g. an operator's from the robots page, or the previous one)
-            self._apply(robot_id, sm.goal_reached(s, time.time()))
+                return s, []  # another goal (e.g. an operator's from the robots page, or the previous one)
+            return sm.goal_reached(s, now)
+
+        self._apply(robot_id, reached)
 
     def _on_nav(self, robot_id: str, topic: str) -> None:
         if topic == "path":

@@ -1,6 +1,7 @@
 """Virgil routes in-process (no bus: what would go to the navigator and the agent is captured): the guide's
 commands, the one error body (422 naming the field, 404 unknown stop/robot, 409 offline), roles, the screen
-channel, and a session that survives an API restart."""
+channel, a session that survives an API restart, and two API replicas on one store (SQLite; PostgreSQL when
+CLOUDNAV_TEST_POSTGRES_URL is set): a change made through one reaches the other's channels once, in order."""
 
 from __future__ import annotations
 
@@ -198,3 +199,134 @@ def test_goal_reached_from_the_navigator_s_path_and_not_from_another_goal(client
     assert s["goal"]["status"] == "reached" and s["mode"] == "idle" and s["goal"]["ended_unix_s"] > 0
     e = _err(client.post(f"{BASE}/initial-pose", json={"x_m": -47.0, "y_m": -22.0}, headers=bearer()), 422)
     assert (e["code"], e["field"]) == ("goal_not_free", "x_m")
+
+
+# ------------------------------------------------------------------------------ two API replicas, one store
+def _replica(tmp_path, name, store_url):
+    from app.settings import StoreSettings
+
+    settings = offline_settings(tmp_path / name)
+    settings = settings.model_copy(update={"store": StoreSettings(database_url=store_url)})
+    return _start(settings)
+
+
+@pytest.fixture
+def replicas(tmp_path, store_url, sent):
+    a, b = _replica(tmp_path, "a", store_url), _replica(tmp_path, "b", store_url)
+    yield a, b
+    for c in (a, b):
+        c.__exit__(None, None, None)
+
+
+def _close(client, *sockets):
+    """Close the channels and wait until the server let them go (the test client cancels what is left)."""
+    for ws in sockets:
+        ws.close()
+    svc = client.app.state.virgil
+    deadline = time.monotonic() + 5
+    while svc._listeners and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def _events(ws, n):
+    """The next ``n`` messages, each with how long after the call it arrived (s)."""
+    out = []
+    t0 = time.monotonic()
+    for _ in range(n):
+        m = ws.receive_json()
+        out.append((m, time.monotonic() - t0))
+    return out
+
+
+def test_a_change_through_replica_a_reaches_the_channels_of_replica_b_once_in_order(replicas):
+    a, b = replicas
+    screen = f"/api/v1/virgil/channel?app=screen&robot_id=rb-1&token={a.service_token}"
+    guide = f"/api/v1/virgil/channel?app=guide&robot_id=rb-1&token={OPERATOR}"
+    with b.websocket_connect(screen) as ws_screen, b.websocket_connect(guide) as ws_guide:
+        seq0 = ws_screen.receive_json()["session"]["seq"]
+        assert ws_guide.receive_json()["session"]["seq"] == seq0
+        latencies = []
+        for path, body, name in ((f"{BASE}/screen", {"media_id": "floor_plan"}, "screen.changed"),
+                                 (f"{BASE}/goal", {"stop_id": "hall_east"}, "goal.sent"),
+                                 (f"{BASE}/stop", None, "stopped")):
+            r = a.post(path, json=body, headers=bearer())
+            assert r.status_code == 200, r.text
+            seq, t_post = r.json()["seq"], time.monotonic()
+            for ws in (ws_screen, ws_guide):
+                ev = ws.receive_json()
+                latencies.append(time.monotonic() - t_post)  # from the answer of A to the message on B
+                assert (ev["type"], ev["name"], ev["seq"]) == ("event", name, seq)
+                assert ev["session"]["seq"] == seq
+        assert max(latencies) < 1.0, latencies
+        print(f"replica A -> channel on B: {[round(x * 1000) for x in latencies]} ms")
+        assert ev["session"]["screen"]["media"]["href"] == "/api/v1/virgil/media/floor_plan"
+        assert ev["session"]["mode"] == "stopped" and ev["session"]["goal"]["status"] == "cancelled"
+        # three changes made in a burst on A arrive in order, each once, and B's own next change follows them
+        for media in ("welcome", "long_gallery_notes", None):
+            a.post(f"{BASE}/screen", json={"media_id": media}, headers=bearer())
+        time.sleep(1.2)  # two more polls: nothing is sent twice
+        r = b.post(f"{BASE}/camera", json={"pan_rad": 0.3, "tilt_rad": 0.0}, headers=bearer())
+        assert r.json()["screen"]["media_id"] is None  # B's change was made on A's session
+        for ws in (ws_screen, ws_guide):
+            got = [m for m, _ in _events(ws, 4)]
+            assert [(m["name"], m["seq"]) for m in got] == [
+                ("screen.changed", seq + 1), ("screen.changed", seq + 2), ("screen.changed", seq + 3),
+                ("camera.pointed", seq + 4)]
+            shown = [m["data"]["screen"]["media_id"] for m in got[:3]]
+            assert shown == ["welcome", "long_gallery_notes", None]
+        _close(b, ws_screen, ws_guide)
+    assert a.get(BASE, headers=bearer()).json()["pan_rad"] == 0.3  # and A sees B's
+
+
+def test_the_in_process_path_and_the_poll_do_not_send_an_event_twice(client, sent):
+    url = f"/api/v1/virgil/channel?app=screen&robot_id=rb-1&token={client.service_token}"
+    with client.websocket_connect(url) as ws:
+        seq = ws.receive_json()["session"]["seq"]
+        for i, media in enumerate(("welcome", "floor_plan", None)):
+            client.post(f"{BASE}/screen", json={"media_id": media}, headers=bearer())
+            [(ev, dt)] = _events(ws, 1)
+            assert ev["seq"] == seq + i + 1 and dt < 0.2  # woken by the service, not by the poll
+        time.sleep(1.2)  # the poll looked at the store twice since
+        client.post(f"{BASE}/camera", json={"pan_rad": 0.1, "tilt_rad": 0.0}, headers=bearer())
+        ev = ws.receive_json()
+        assert (ev["name"], ev["seq"]) == ("camera.pointed", seq + 4)
+        _close(client, ws)
+
+
+def test_the_channel_fills_a_gap_from_the_store_in_order(client, sent):
+    from app.api.routes.virgil import VirgilChannel
+
+    svc = client.app.state.virgil
+    ch = VirgilChannel(svc, "rb-1", "screen")
+    ch._snapshot()
+    told: list[dict] = []
+    svc.add_listener(lambda rid, m: told.append(m))
+    for media in ("welcome", "floor_plan", "long_gallery_notes"):
+        svc.show("rb-1", media)
+    seq = told[-1]["seq"]
+    # the service told the last two out of order, and the first one not yet: the store gives all three
+    ch.pending.extend([told[2], told[1]])
+    assert [m["seq"] for m in ch._deltas()] == [seq - 2, seq - 1, seq]
+    ch.pending.extend(told)  # late in-process copies of what was sent
+    assert ch._deltas() == []
+    # a client behind what the store keeps gets the session as it is now
+    svc.sessions.keep_events = 1
+    svc.show("rb-1", "welcome")
+    svc.show("rb-1", None)
+    ch._polled = 0.0
+    [m] = ch._deltas()
+    assert (m["name"], m["seq"], m["session"]["screen"]["media_id"]) == ("session.changed", seq + 2, None)
+
+
+def test_two_replicas_writing_at_once_lose_no_change(replicas):
+    a, b = replicas
+    sa, sb = a.app.state.virgil, b.app.state.virgil
+    sa.show("rb-1", "welcome")
+    sb.session("rb-1")  # B's copy, about to be stale
+    seqs = []
+    for i in range(6):
+        svc = (sa, sb)[i % 2]
+        seqs.append(svc.point_camera("rb-1", 0.1 * i, 0.0).seq)
+    s = sb.show("rb-1", "floor_plan")
+    assert seqs == list(range(2, 8)) and s.seq == 8 and s.pan_rad == pytest.approx(0.5)
+    assert [m["seq"] for m in sa.sessions.events("rb-1", 0)] == list(range(1, 9))
