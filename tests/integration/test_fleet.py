@@ -52,17 +52,17 @@ def test_ws_snapshot_then_throttled_deltas(system):
             msg = json.loads(ws.recv(timeout=5))
             if msg["type"] != "delta":
                 continue
-            now = time.monotonic()
+            sent = msg["t_unix_s"]  # the server's send time (arrival adds the client's jitter)
             for a in msg["agents"]:
-                deltas.setdefault(a["id"], []).append(now)
+                deltas.setdefault(a["id"], []).append(sent)
                 if a["id"] == "robot-1":
                     poses.append((a["telemetry"]["x_m"], a["telemetry"]["y_m"]))
     for agent_id in ("uav-1", "uav-2", "robot-1"):
         times = deltas.get(agent_id, [])
         assert len(times) >= 10, f"{agent_id}: only {len(times)} deltas in 3 s"
-        # throttled per vehicle: ws_min_interval_s = 0.05 s (allow scheduling jitter)
+        # throttled per vehicle: ws_min_interval_s = 0.05 s, on the server's send times
         gaps = [b - a for a, b in itertools.pairwise(times)]
-        assert min(gaps) > 0.035, f"{agent_id}: deltas {min(gaps):.3f} s apart"
+        assert min(gaps) > 0.045, f"{agent_id}: deltas {min(gaps):.3f} s apart"
     assert len(set(poses)) > 5, "robot pose did not change in the stream"
 
 

@@ -271,9 +271,11 @@ def test_teleoperation_in_reverse_toward_a_wall_stops_before_it(museum):
                      if _clearance_m(tel["x_m"] + d * math.cos(h), tel["y_m"] + d * math.sin(h)) < 0.05),
                     math.inf)
 
-    # turn the robot's back to the nearest wall, so that reversing drives into it
-    towards = min(np.arange(-math.pi, math.pi, math.pi / 18), key=wall_within_m)
-    assert wall_within_m(towards) < 6.0, "no wall within 6 m of the robot in any direction"
+    # turn the robot's back to the nearest wall at least 1 m away (nearer, it may already be within the stop
+    # distance behind, with nothing left to show), so that reversing drives into it
+    far_enough = [h for h in np.arange(-math.pi, math.pi, math.pi / 18) if 1.0 <= wall_within_m(h) < 6.0]
+    assert far_enough, "no wall between 1 and 6 m of the robot in any direction"
+    towards = min(far_enough, key=wall_within_m)
     tel = _turn_to(museum, math.atan2(math.sin(towards + math.pi), math.cos(towards + math.pi)))
     back = tel["theta_rad"] + math.pi
     behind = [_clearance_m(tel["x_m"] + d * math.cos(back), tel["y_m"] + d * math.sin(back))

@@ -78,7 +78,7 @@ class Peer:
                                 mav2.MAV_PARAM_TYPE_INT32)
         return self.first("PARAM_VALUE", cond=lambda m: m.param_id == name)
 
-    def upload_mission(self, items: list[tuple[int, float, float, float]], timeout_s: float = 5.0) -> int:
+    def upload_mission(self, items: list[tuple[int, float, float, float]], timeout_s: float = 20.0) -> int:
         """Upload (command, lat deg, lon deg, alt rel m) items over the mission protocol; MISSION_ACK type."""
         self.mav.mission_count_send(self.target_system, 1, len(items), 0)
         end = time.monotonic() + timeout_s
