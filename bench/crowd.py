@@ -50,6 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from agents.ground_robot.control.params import KeepRight, PeopleReaction  # noqa: E402
+from agents.ground_robot.control.passing import Passing  # noqa: E402
 from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
 from app.navigation.crowd.baseline import ReplanEveryLoop  # noqa: E402
 from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
@@ -276,8 +277,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="PF-MPEPC predicts people reacting to each candidate's robot path (people_react)")
     ap.add_argument("--keep-right", action="store_true",
                     help="PF-MPEPC passes a person walking head-on on the right (keep_right)")
+    ap.add_argument("--pass-walking", type=float, default=NAV.pass_walking_m, metavar="M",
+                    help="follow the last complete path past a walking person within M of a partial path's "
+                         "end (NavigationParams.pass_walking_m); <= 0: stop at the end of every partial path")
+    ap.add_argument("--inflation", type=float, default=None, metavar="M",
+                    help="inflation radius (m) of the PF-MPEPC scan costmap (NavigationParams.costmap)")
+    ap.add_argument("--passing", action="store_true",
+                    help="pass a person walking head-on in a narrow space on the right, without stopping "
+                         "(NavigationParams.passing)")
     args = ap.parse_args(argv)
+    if args.passing:
+        NAV = replace(NAV, passing=Passing())
+    if args.inflation is not None and NAV.costmap is not None:
+        NAV = replace(NAV, costmap=replace(NAV.costmap, inflation_radius_m=args.inflation))
     NAV = replace(NAV, lookahead_m=args.lookahead,
+                  pass_walking_m=args.pass_walking if args.pass_walking and args.pass_walking > 0 else None,
                   rotate_in_place_rad=None if args.no_rotate else NAV.rotate_in_place_rad,
                   pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle,
                                   evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s,

@@ -40,6 +40,7 @@ from agents.ground_robot.control import (
     pfmpepc_plan,
     vfh_plan,
 )
+from agents.ground_robot.control.passing import Passing, lane_offset
 from agents.ground_robot.waypoints import FollowerLimits, follow
 
 __all__ = [
@@ -108,6 +109,18 @@ class NavigationParams:
     rotate_clear_m: float = 2.0
     """No turn on the spot while a tracked person walking faster than 0.3 m/s is this close: among moving
     people the local planner, which predicts them, keeps control (a standing person does not count)."""
+    pass_walking_m: float | None = None
+    """A partial path (the cloud found none past something) whose end is this close to a tracked person
+    walking faster than ``walking_mps`` is cut by that person, not by the map: the navigator keeps
+    following the last complete path and leaves the person to the local planner, which predicts them
+    (a person who walks moves on; a robot that waits at the cut in a corridor meets them face to face).
+    None: stop at the end of every partial path (the thesis' behaviour)."""
+    walking_mps: float = 0.3
+    passing: Passing | None = None
+    """Pass a person walking head-on in a narrow free space on the right, without stopping
+    (:mod:`.control.passing`): a lane offset to the right of the path, driven by the waypoint follower at
+    ``passing.speed_mps`` (the velocity manager's safety stop stays the guard), following the last complete
+    path when the cloud's is cut. None: the local planner alone (PF-MPEPC stops face to face)."""
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0.0 or not self.goal_tolerance_m > 0.0:
@@ -176,6 +189,10 @@ class PathNavigator:
         self.reached = False
         self.final = True
         self._turning = False
+        self._complete: FloatArray = np.zeros((0, 2))
+        self._in_lane = False
+        self.passing = False
+        """Whether the last step followed the last complete path past a walking person (pass_walking_m)."""
 
     # ------------------------------------------------------------------ path
     def set_path(self, path_xy_m: Any, path_id: str | None = None,
@@ -190,6 +207,10 @@ class PathNavigator:
             self._warm = None
         self.reached = False
         self.final = final
+        if final:
+            self._complete = path
+        elif path_id != self.path_id:
+            self._complete = np.zeros((0, 2))
         self.path_xy_m = path
         self.path_id = path_id
         self.goal_theta_rad = goal_theta_rad
@@ -197,6 +218,7 @@ class PathNavigator:
     def clear_path(self) -> None:
         """Stop following (no path)."""
         self._turning = False
+        self._complete = np.zeros((0, 2))
         self.path_xy_m = np.zeros((0, 2))
         self.path_id = None
         self.reached = False
@@ -239,6 +261,38 @@ class PathNavigator:
         origin = (pose[0] - half, pose[1] - half)
         return build_costmap(origin, (n, n), cp, obstacle_points_xy_m=pts)
 
+    def _cut_by_walking_person(self, p_near: FloatArray, v_near: FloatArray) -> bool:
+        """Whether the partial path being followed ends next to a walking person and a complete path is
+        known (``pass_walking_m``): the cut is that person's, who will have moved on."""
+        reach = self.params.pass_walking_m
+        if reach is None or len(self._complete) < 2 or len(p_near) == 0 or len(self.path_xy_m) == 0:
+            return False
+        end = self.path_xy_m[-1]
+        walking = np.hypot(v_near[:, 0], v_near[:, 1]) > self.params.walking_mps
+        close = np.hypot(p_near[:, 0] - end[0], p_near[:, 1] - end[1]) <= reach
+        return bool((walking & close).any())
+
+    def _lane(self, pose: tuple[float, float, float], p_near: FloatArray, v_near: FloatArray,
+              path: FloatArray) -> NavStep | None:
+        """The passing manoeuvre's step (``NavigationParams.passing``), or None when not passing."""
+        prm = self.params
+        assert prm.passing is not None
+        px, py, pth = local_goal_on_path(path, pose[:2], 0.0)
+        off = lane_offset((px, py), pth, prm.robot_radius_m, self.obstacle_points(), p_near, v_near,
+                          prm.passing, engaged=self._in_lane)
+        self._in_lane = off is not None
+        if off is None:
+            return None
+        gx, gy, gth = local_goal_on_path(path, pose[:2], prm.lookahead_m)
+        gx, gy = gx + off * math.sin(gth), gy - off * math.cos(gth)
+        lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, prm.passing.speed_mps))
+        v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, lim)
+        self.passing = True
+        self._turning = False
+        self._warm = None
+        return NavStep((v_cmd, w_cmd), NavState.FOLLOWING, (gx, gy, gth),
+                       np.array([[pose[0], pose[1]], [gx, gy]]))
+
     # ------------------------------------------------------------------ step
     def step(self, pose: tuple[float, float, float], velocity: tuple[float, float],
              people_xy_m: Any = None, people_vel_mps: Any = None) -> NavStep:
@@ -249,18 +303,9 @@ class PathNavigator:
         """
         prm = self.params
         here = np.array([[pose[0], pose[1]]])
+        self.passing = False
         if not self.has_path:
             return NavStep((0.0, 0.0), NavState.GOAL_REACHED if self.reached else NavState.IDLE, None, here)
-        end = self.path_xy_m[-1]
-        if math.hypot(end[0] - pose[0], end[1] - pose[1]) <= prm.goal_tolerance_m:
-            if not self.final:  # the end of a partial path: wait there for a new one
-                return NavStep((0.0, 0.0), NavState.FOLLOWING, None, here)
-            self.reached = True
-            return NavStep((0.0, 0.0), NavState.GOAL_REACHED, None, here)
-        gx, gy, gth = local_goal_on_path(self.path_xy_m, pose[:2], prm.lookahead_m)
-        if self.goal_theta_rad is not None and math.hypot(gx - end[0], gy - end[1]) < 1e-9:
-            gth = self.goal_theta_rad
-        goal = (gx, gy, gth)
         p_near = v_near = np.zeros((0, 2))
         if people_xy_m is not None:
             p = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
@@ -268,15 +313,33 @@ class PathNavigator:
                  else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
             near = np.hypot(p[:, 0] - pose[0], p[:, 1] - pose[1]) <= prm.sensing_range_m
             p_near, v_near = p[near], v[near]
+        path, final = self.path_xy_m, self.final
+        if not final and self._cut_by_walking_person(p_near, v_near):
+            path, final = self._complete, True
+            self.passing = True
+        if prm.passing is not None and prm.planner is not LocalPlannerKind.FOLLOWER:
+            lane = self._lane(pose, p_near, v_near, path if final or len(self._complete) < 2 else self._complete)
+            if lane is not None:
+                return lane
+        end = path[-1]
+        if math.hypot(end[0] - pose[0], end[1] - pose[1]) <= prm.goal_tolerance_m:
+            if not final:  # the end of a partial path: wait there for a new one
+                return NavStep((0.0, 0.0), NavState.FOLLOWING, None, here)
+            self.reached = True
+            return NavStep((0.0, 0.0), NavState.GOAL_REACHED, None, here)
+        gx, gy, gth = local_goal_on_path(path, pose[:2], prm.lookahead_m)
+        if self.goal_theta_rad is not None and math.hypot(gx - end[0], gy - end[1]) < 1e-9:
+            gth = self.goal_theta_rad
+        goal = (gx, gy, gth)
         start_turn = prm.rotate_in_place_rad
-        if start_turn is not None and prm.planner is not LocalPlannerKind.FOLLOWER and self.final:
+        if start_turn is not None and prm.planner is not LocalPlannerKind.FOLLOWER and final:
             err = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
             err = math.atan2(math.sin(err), math.cos(err))
             turn = abs(err) > (prm.rotate_until_rad if self._turning else start_turn)
             if turn:  # the rest only when the heading calls for a turn (most cycles it does not)
                 walking = np.hypot(v_near[:, 0], v_near[:, 1]) > 0.3
                 close = np.hypot(p_near[:, 0] - pose[0], p_near[:, 1] - pose[1]) < prm.rotate_clear_m
-                px, py, _ = local_goal_on_path(self.path_xy_m, pose[:2], 0.0)  # the robot's projection
+                px, py, _ = local_goal_on_path(path, pose[:2], 0.0)  # the robot's projection
                 turn = (math.hypot(px - pose[0], py - pose[1]) <= prm.rotate_on_path_m
                         and not (walking & close).any())
             self._turning = turn

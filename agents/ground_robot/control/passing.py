@@ -1,0 +1,103 @@
+"""Passing a person head-on in a narrow free space: keep right and keep moving (issue 11).
+
+Two walkers who meet in a corridor pass when both move to one side and neither stops. A robot that
+holds the middle of a corridor leaves a person no side to choose, and one that stops in front of the
+person is met face to face (the person stops too). While a person walks at the robot (within
+``oncoming_rad`` of head-on along the path, ahead within ``range_m``, within ``band_m`` of the path's
+line) and the free space across the path is narrow (less than ``narrow_m`` between the nearest obstacle
+points left and right of the path, measured over a strip from ``behind_m`` behind to ``probe_m`` ahead
+of the robot's projection, the oncoming people's own points left out), the robot drives a lane offset
+to the right of the path: as far as the right clearance allows (``robot radius + wall_margin_m`` from
+the nearest point on the right), at most ``max_offset_m``, at ``speed_mps``. In open space nothing
+changes (the local planner goes round people as before).
+
+Pure: numpy only, no I/O, no randomness.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Passing", "lane_offset"]
+
+
+@dataclass(frozen=True)
+class Passing:
+    """Settings of the passing manoeuvre (see the module docstring)."""
+
+    range_m: float = 5.0
+    band_m: float = 1.0
+    oncoming_rad: float = math.radians(60.0)
+    min_speed_mps: float = 0.3
+    narrow_m: float = 2.6
+    probe_m: float = 1.5
+    behind_m: float = 0.5
+    wall_margin_m: float = 0.2
+    max_offset_m: float = 0.6
+    speed_mps: float = 0.3
+    person_clear_m: float = 0.45
+    """Scan points this close to an oncoming person are that person's body, not a wall."""
+
+    def __post_init__(self) -> None:
+        if not (self.range_m > 0.0 and self.narrow_m > 0.0 and self.probe_m > 0.0 and self.speed_mps > 0.0):
+            raise ValueError("range_m, narrow_m, probe_m and speed_mps must be > 0")
+        if self.max_offset_m < 0.0 or self.wall_margin_m < 0.0:
+            raise ValueError("max_offset_m and wall_margin_m must be >= 0")
+
+
+def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obstacle_points_xy_m: Any,
+                people_xy_m: Any, people_vel_mps: Any, params: Passing, engaged: bool = False) -> float | None:
+    """The lane offset (m, to the right of the path, >= 0) while passing, or None when not passing.
+
+    ``proj_xy_m`` is the robot's projection on the path and ``heading_rad`` the path's direction there
+    (map frame: the right of direction (1, 0) is (0, -1)); obstacle points and people in the map frame.
+    ``engaged``: the last cycle was passing; then a person ahead in the band keeps it going whatever their
+    speed (a person slows down or stops in front of the robot before stepping aside).
+
+    Examples
+    --------
+    A 1.8 m corridor along x (walls at y = +-0.9), a person 3 m ahead walking at the robot: the robot
+    keeps 0.25 + 0.2 m from the right wall, 0.45 m right of the middle.
+
+    >>> xs = np.arange(-1.0, 3.0, 0.05)
+    >>> walls = np.concatenate([np.stack([xs, np.full_like(xs, -0.9)], 1), np.stack([xs, np.full_like(xs, 0.9)], 1)])
+    >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[-1.2, 0.0]], Passing()), 6)
+    0.45
+    >>> lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[1.2, 0.0]], Passing()) is None  # same way
+    True
+    >>> lane_offset((0.0, 0.0), 0.0, 0.25, 3 * walls, [[3.0, 0.1]], [[-1.2, 0.0]], Passing()) is None  # open
+    True
+    """
+    p = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
+    if p.shape[0] == 0:
+        return None
+    u = np.asarray(people_vel_mps, dtype=float).reshape(-1, 2)
+    c = np.asarray(proj_xy_m, dtype=float)[:2]
+    d = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    right = np.array([d[1], -d[0]])
+    rel = p - c
+    ahead, lat = rel @ d, rel @ right
+    speed = np.hypot(u[:, 0], u[:, 1])
+    oncoming = (ahead > 0.0) & (ahead <= params.range_m) & (np.abs(lat) <= params.band_m)
+    if not engaged:
+        oncoming &= (speed >= params.min_speed_mps) & (u @ d <= -math.cos(params.oncoming_rad) * speed)
+    if not oncoming.any():
+        return None
+    q = np.asarray(obstacle_points_xy_m, dtype=float).reshape(-1, 2)
+    po = p[oncoming]
+    if q.shape[0]:
+        dp = np.hypot(q[:, None, 0] - po[None, :, 0], q[:, None, 1] - po[None, :, 1]).min(axis=1)
+        q = q[dp > params.person_clear_m]
+    qr = q - c
+    along, side = qr @ d, qr @ right
+    strip = (along >= -params.behind_m) & (along <= params.probe_m)
+    r_side, l_side = side[strip & (side > 0.0)], -side[strip & (side < 0.0)]
+    clear_r = float(r_side.min()) if r_side.size else math.inf
+    clear_l = float(l_side.min()) if l_side.size else math.inf
+    if not clear_r + clear_l < params.narrow_m:
+        return None
+    return min(max(clear_r - robot_radius_m - params.wall_margin_m, 0.0), params.max_offset_m)
