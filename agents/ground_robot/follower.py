@@ -190,7 +190,7 @@ class PathNavigator:
         self.final = True
         self._turning = False
         self._complete: FloatArray = np.zeros((0, 2))
-        self._in_lane = False
+        self._lane_side: float | None = None
         self.passing = False
         """Whether the last step followed the last complete path past a walking person (pass_walking_m)."""
 
@@ -277,13 +277,16 @@ class PathNavigator:
         """The passing manoeuvre's step (``NavigationParams.passing``), or None when not passing."""
         prm = self.params
         assert prm.passing is not None
-        px, py, pth = local_goal_on_path(path, pose[:2], 0.0)
+        px, py, _ = local_goal_on_path(path, pose[:2], 0.0)
+        ax, ay, _ = local_goal_on_path(path, pose[:2], 2.0)  # the path's direction over 2 m, not a kink
+        pth = math.atan2(ay - py, ax - px) if math.hypot(ax - px, ay - py) > 1e-6 else pose[2]
+        gx, gy, gth = local_goal_on_path(path, pose[:2], prm.passing.lookahead_m)
         off = lane_offset((px, py), pth, prm.robot_radius_m, self.obstacle_points(), p_near, v_near,
-                          prm.passing, engaged=self._in_lane)
-        self._in_lane = off is not None
+                          prm.passing, side=self._lane_side, at_xy_m=(gx, gy), robot_xy_m=pose[:2])
+        self._lane_side = None if off is None else (self._lane_side or (-1.0 if off < 0.0 else 1.0))
         if off is None:
             return None
-        gx, gy, gth = local_goal_on_path(path, pose[:2], prm.lookahead_m)
+        gth = pth
         gx, gy = gx + off * math.sin(gth), gy - off * math.cos(gth)
         lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, prm.passing.speed_mps))
         v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, lim)
@@ -318,7 +321,12 @@ class PathNavigator:
             path, final = self._complete, True
             self.passing = True
         if prm.passing is not None and prm.planner is not LocalPlannerKind.FOLLOWER:
-            lane = self._lane(pose, p_near, v_near, path if final or len(self._complete) < 2 else self._complete)
+            p_all, v_all = p_near, v_near
+            if people_xy_m is not None:  # every tracked person: a head-on meeting is seen coming from afar
+                p_all = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
+                v_all = (np.zeros_like(p_all) if people_vel_mps is None
+                         else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
+            lane = self._lane(pose, p_all, v_all, path if final or len(self._complete) < 2 else self._complete)
             if lane is not None:
                 return lane
         end = path[-1]

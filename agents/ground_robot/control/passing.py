@@ -29,18 +29,23 @@ __all__ = ["Passing", "lane_offset"]
 class Passing:
     """Settings of the passing manoeuvre (see the module docstring)."""
 
-    range_m: float = 5.0
+    range_m: float = 6.0
     band_m: float = 1.0
     oncoming_rad: float = math.radians(60.0)
     min_speed_mps: float = 0.3
     narrow_m: float = 2.6
-    probe_m: float = 1.5
+    probe_m: float = 1.0
     behind_m: float = 0.5
     wall_margin_m: float = 0.2
-    max_offset_m: float = 0.6
+    max_offset_m: float = 1.0
+    tie_m: float = 0.1
     speed_mps: float = 0.3
+    lookahead_m: float = 0.7
+    """Local goal distance while passing (shorter than the navigator's: the robot reaches its lane sooner)."""
     person_clear_m: float = 0.45
-    """Scan points this close to an oncoming person are that person's body, not a wall."""
+    """Scan points this close to a walking person, or to where they walked in the last ``trail_s`` (the
+    scan memory), are that person's body, not a wall."""
+    trail_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.range_m > 0.0 and self.narrow_m > 0.0 and self.probe_m > 0.0 and self.speed_mps > 0.0):
@@ -50,13 +55,19 @@ class Passing:
 
 
 def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obstacle_points_xy_m: Any,
-                people_xy_m: Any, people_vel_mps: Any, params: Passing, engaged: bool = False) -> float | None:
-    """The lane offset (m, to the right of the path, >= 0) while passing, or None when not passing.
+                people_xy_m: Any, people_vel_mps: Any, params: Passing, side: float | None = None,
+                at_xy_m: Any = None, robot_xy_m: Any = None) -> float | None:
+    """The signed lane offset (m, + right of the path, - left) while passing, or None when not passing.
 
     ``proj_xy_m`` is the robot's projection on the path and ``heading_rad`` the path's direction there
     (map frame: the right of direction (1, 0) is (0, -1)); obstacle points and people in the map frame.
-    ``engaged``: the last cycle was passing; then a person ahead in the band keeps it going whatever their
-    speed (a person slows down or stops in front of the robot before stepping aside).
+    ``side`` (+1 right, -1 left): the side of the last cycle's pass, kept; then a person ahead in the band
+    keeps it going whatever their speed (a person slows down or stops in front of the robot before
+    stepping aside). None (not passing yet): the right, unless the nearest oncoming person is already
+    more than ``tie_m`` right of the robot (``robot_xy_m``, default ``proj_xy_m``): then the left. ``at_xy_m``: the
+    point of the path where the clearance is measured and from which the offset counts (the local goal:
+    a path that bends round the people still gives a lane at the same distance from the right wall);
+    default ``proj_xy_m``.
 
     Examples
     --------
@@ -67,6 +78,8 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
     >>> walls = np.concatenate([np.stack([xs, np.full_like(xs, -0.9)], 1), np.stack([xs, np.full_like(xs, 0.9)], 1)])
     >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[-1.2, 0.0]], Passing()), 6)
     0.45
+    >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, -0.3]], [[-1.2, 0.0]], Passing()), 6)  # on the right
+    -0.45
     >>> lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[1.2, 0.0]], Passing()) is None  # same way
     True
     >>> lane_offset((0.0, 0.0), 0.0, 0.25, 3 * walls, [[3.0, 0.1]], [[-1.2, 0.0]], Passing()) is None  # open
@@ -82,22 +95,35 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
     rel = p - c
     ahead, lat = rel @ d, rel @ right
     speed = np.hypot(u[:, 0], u[:, 1])
-    oncoming = (ahead > 0.0) & (ahead <= params.range_m) & (np.abs(lat) <= params.band_m)
-    if not engaged:
-        oncoming &= (speed >= params.min_speed_mps) & (u @ d <= -math.cos(params.oncoming_rad) * speed)
+    oncoming = (ahead <= params.range_m) & (np.abs(lat) <= params.band_m)
+    if side is not None:  # until the people met are past (alongside counts)
+        oncoming &= ahead > -params.behind_m
+    else:
+        oncoming &= ((ahead > 0.0) & (speed >= params.min_speed_mps)
+                     & (u @ d <= -math.cos(params.oncoming_rad) * speed))
     if not oncoming.any():
         return None
     q = np.asarray(obstacle_points_xy_m, dtype=float).reshape(-1, 2)
-    po = p[oncoming]
-    if q.shape[0]:
-        dp = np.hypot(q[:, None, 0] - po[None, :, 0], q[:, None, 1] - po[None, :, 1]).min(axis=1)
-        q = q[dp > params.person_clear_m]
-    qr = q - c
-    along, side = qr @ d, qr @ right
+    walking = speed >= params.min_speed_mps
+    if q.shape[0] and walking.any():  # distance of each point to each walker's trail segment
+        a, b = p[walking], p[walking] - params.trail_s * u[walking]
+        ab = b - a
+        t = np.clip(((q[:, None, :] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12),
+                    0.0, 1.0)
+        near = q[:, None, :] - (a[None] + t[..., None] * ab[None])
+        q = q[np.hypot(near[..., 0], near[..., 1]).min(axis=1) > params.person_clear_m]
+    qr = q - (c if at_xy_m is None else np.asarray(at_xy_m, dtype=float)[:2])
+    along, across = qr @ d, qr @ right
     strip = (along >= -params.behind_m) & (along <= params.probe_m)
-    r_side, l_side = side[strip & (side > 0.0)], -side[strip & (side < 0.0)]
+    dist = np.hypot(along, across)  # the distance, not the offset across: a path at an angle to the walls
+    r_side, l_side = dist[strip & (across > 0.0)], dist[strip & (across < 0.0)]
     clear_r = float(r_side.min()) if r_side.size else math.inf
     clear_l = float(l_side.min()) if l_side.size else math.inf
     if not clear_r + clear_l < params.narrow_m:
         return None
-    return min(max(clear_r - robot_radius_m - params.wall_margin_m, 0.0), params.max_offset_m)
+    if side is None:
+        rob = c if robot_xy_m is None else np.asarray(robot_xy_m, dtype=float)[:2]
+        i = int(np.argmin(np.where(oncoming, ahead, np.inf)))
+        side = -1.0 if float((p[i] - rob) @ right) > params.tie_m else 1.0
+    clear = clear_r if side > 0 else clear_l
+    return side * min(max(clear - robot_radius_m - params.wall_margin_m, 0.0), params.max_offset_m)
