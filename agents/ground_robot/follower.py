@@ -326,7 +326,8 @@ class PathNavigator:
                 p_all = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
                 v_all = (np.zeros_like(p_all) if people_vel_mps is None
                          else np.asarray(people_vel_mps, dtype=float).reshape(-1, 2))
-            lane = self._lane(pose, p_all, v_all, path if final or len(self._complete) < 2 else self._complete)
+            known = path if final or len(self._complete) < 2 else self._complete
+            lane = self._lane(pose, p_all, v_all, known)
             if lane is not None:
                 return lane
         end = path[-1]

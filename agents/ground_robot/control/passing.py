@@ -64,10 +64,10 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
     ``side`` (+1 right, -1 left): the side of the last cycle's pass, kept; then a person ahead in the band
     keeps it going whatever their speed (a person slows down or stops in front of the robot before
     stepping aside). None (not passing yet): the right, unless the nearest oncoming person is already
-    more than ``tie_m`` right of the robot (``robot_xy_m``, default ``proj_xy_m``): then the left. ``at_xy_m``: the
-    point of the path where the clearance is measured and from which the offset counts (the local goal:
-    a path that bends round the people still gives a lane at the same distance from the right wall);
-    default ``proj_xy_m``.
+    more than ``tie_m`` right of the robot (``robot_xy_m``, default ``proj_xy_m``): then the left.
+    ``at_xy_m``: the point of the path where the clearance is measured and from which the offset
+    counts (the local goal: a path that bends round the people still gives a lane at the same
+    distance from the right wall); default ``proj_xy_m``.
 
     Examples
     --------
@@ -75,10 +75,11 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
     keeps 0.25 + 0.2 m from the right wall, 0.45 m right of the middle.
 
     >>> xs = np.arange(-1.0, 3.0, 0.05)
-    >>> walls = np.concatenate([np.stack([xs, np.full_like(xs, -0.9)], 1), np.stack([xs, np.full_like(xs, 0.9)], 1)])
+    >>> walls = np.concatenate([np.stack([xs, np.full_like(xs, -0.9)], 1),
+    ...                         np.stack([xs, np.full_like(xs, 0.9)], 1)])
     >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[-1.2, 0.0]], Passing()), 6)
     0.45
-    >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, -0.3]], [[-1.2, 0.0]], Passing()), 6)  # on the right
+    >>> round(lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, -0.3]], [[-1.2, 0.0]], Passing()), 6)
     -0.45
     >>> lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[1.2, 0.0]], Passing()) is None  # same way
     True

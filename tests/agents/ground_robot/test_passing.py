@@ -47,12 +47,13 @@ def test_lane_offset_measured_at_the_local_goal() -> None:
 
 def test_no_pass_in_open_space_or_without_an_oncoming_person() -> None:
     walls = corridor(0.9)
+    z = np.zeros((0, 2))
     assert lane_offset((0.0, 0.0), 0.0, 0.25, corridor(1.4), *ONCOMING, Passing()) is None  # 2.8 m > 2.6
-    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[1.2, 0.0]], Passing()) is None  # same way
+    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[1.2, 0.0]], Passing()) is None  # away
     assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[3.0, 0.1]], [[-0.1, 0.0]], Passing()) is None  # stands
     assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[7.0, 0.1]], [[-1.2, 0.0]], Passing()) is None  # far
-    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[-1.0, 0.1]], [[-1.2, 0.0]], Passing()) is None  # behind
-    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, np.zeros((0, 2)), np.zeros((0, 2)), Passing()) is None
+    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[-1.0, 0.1]], [[-1.2, 0.0]], Passing()) is None  # past
+    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, z, z, Passing()) is None
 
 
 def test_side_of_a_person_already_on_the_right_and_kept_once_passing() -> None:
@@ -67,7 +68,8 @@ def test_side_of_a_person_already_on_the_right_and_kept_once_passing() -> None:
     assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[1.0, -0.3]], [[0.0, 0.0]], Passing(),
                        side=1.0) == pytest.approx(0.45)
     # ... until the person is past (more than behind_m behind)
-    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[-0.6, 0.3]], [[-1.2, 0.0]], Passing(), side=1.0) is None
+    assert lane_offset((0.0, 0.0), 0.0, 0.25, walls, [[-0.6, 0.3]], [[-1.2, 0.0]], Passing(),
+                       side=1.0) is None
 
 
 def test_a_walking_persons_body_and_scan_trail_are_not_a_wall() -> None:
