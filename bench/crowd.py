@@ -27,10 +27,16 @@ from the driven poses: slower than 0.02 m/s and 0.05 rad/s); freezing (share of 
 while the planner's latest path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
-Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--react] [--keep-right]``
+Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--react] [--keep-right]
+[--passing] [--pass-walking 1.0] [--inflation M]``
 (``--react``: PF-MPEPC predicts that people react to each candidate's robot path,
 ``PFMPEPCParams.people_react``; ``--keep-right``: it passes a person walking head-on on the right,
-``PFMPEPCParams.keep_right``; both off by default, issue 11).
+``PFMPEPCParams.keep_right``; ``--passing``: the navigator's passing manoeuvre, a lane on the right of a
+narrow free space driven without stopping while someone walks head-on, ``NavigationParams.passing``;
+``--pass-walking M``: a partial path whose end is within M of a walking person is not stopped at, the last
+complete path is followed, ``NavigationParams.pass_walking_m``; ``--inflation``: the PF-MPEPC scan costmap's
+inflation radius; all off by default, issue 11; the corridor figures of the README use
+``--passing --pass-walking 1.0``).
 The default (3 seeds, everything) takes about 12 minutes on one core of the shared 2-core machine.
 """
 
