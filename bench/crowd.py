@@ -27,10 +27,16 @@ from the driven poses: slower than 0.02 m/s and 0.05 rad/s); freezing (share of 
 while the planner's latest path reaches the goal);
 jerk (mean |d^3 x / dt^3| of the forward speed). An episode ends at the first collision (CrowdNav).
 
-Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--react] [--keep-right]``
+Usage: ``python bench/crowd.py [--seeds 3] [--scenarios a,b] [--planners ours,vfh] [--react] [--keep-right]
+[--passing] [--pass-walking 1.0] [--inflation M]``
 (``--react``: PF-MPEPC predicts that people react to each candidate's robot path,
 ``PFMPEPCParams.people_react``; ``--keep-right``: it passes a person walking head-on on the right,
-``PFMPEPCParams.keep_right``; both off by default, issue 11).
+``PFMPEPCParams.keep_right``; ``--passing``: the navigator's passing manoeuvre, a lane on the right of a
+narrow free space driven without stopping while someone walks head-on, ``NavigationParams.passing``;
+``--pass-walking M``: a partial path whose end is within M of a walking person is not stopped at, the last
+complete path is followed, ``NavigationParams.pass_walking_m``; ``--inflation``: the PF-MPEPC scan costmap's
+inflation radius; all off by default, issue 11; the corridor figures of the README use
+``--passing --pass-walking 1.0``).
 The default (3 seeds, everything) takes about 12 minutes on one core of the shared 2-core machine.
 """
 
@@ -50,6 +56,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from agents.ground_robot.control.params import KeepRight, PeopleReaction  # noqa: E402
+from agents.ground_robot.control.passing import Passing  # noqa: E402
 from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator  # noqa: E402
 from app.navigation.crowd.baseline import ReplanEveryLoop  # noqa: E402
 from app.navigation.crowd.planner import DynamicPlanner, DynamicPlannerParams  # noqa: E402
@@ -276,8 +283,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="PF-MPEPC predicts people reacting to each candidate's robot path (people_react)")
     ap.add_argument("--keep-right", action="store_true",
                     help="PF-MPEPC passes a person walking head-on on the right (keep_right)")
+    ap.add_argument("--pass-walking", type=float, default=NAV.pass_walking_m, metavar="M",
+                    help="follow the last complete path past a walking person within M of a partial path's "
+                         "end (NavigationParams.pass_walking_m); <= 0: stop at the end of every partial path")
+    ap.add_argument("--inflation", type=float, default=None, metavar="M",
+                    help="inflation radius (m) of the PF-MPEPC scan costmap (NavigationParams.costmap)")
+    ap.add_argument("--passing", action="store_true",
+                    help="pass a person walking head-on in a narrow space on the right, without stopping "
+                         "(NavigationParams.passing)")
     args = ap.parse_args(argv)
+    if args.passing:
+        NAV = replace(NAV, passing=Passing())
+    if args.inflation is not None and NAV.costmap is not None:
+        NAV = replace(NAV, costmap=replace(NAV.costmap, inflation_radius_m=args.inflation))
     NAV = replace(NAV, lookahead_m=args.lookahead,
+                  pass_walking_m=args.pass_walking if args.pass_walking and args.pass_walking > 0 else None,
                   rotate_in_place_rad=None if args.no_rotate else NAV.rotate_in_place_rad,
                   pfmpepc=replace(NAV.pfmpepc, lambda_obstacle=args.lambda_obstacle,
                                   evade_min_s=None if args.no_evade else NAV.pfmpepc.evade_min_s,
