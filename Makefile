@@ -3,6 +3,9 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml setup.py | cksum | cut -d' ' -f1)
+# pytest processes (pytest-xdist, one test file per process at a time): most of the suite's time is real
+# systems running in real time (robots driving, drones flying), which two processes overlap
+TEST_WORKERS ?= 2
 
 .PHONY: up test install lint browser clean bench
 
@@ -35,7 +38,7 @@ test: install browser
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
 	$(BIN)/mypy protocol app/riskmap app/navigation agents/ground_robot/control app/coordinator/machine.py app/coordinator/priorities.py app/coordinator/courier/machine.py app/coordinator/virgil/session.py app/coordinator/virgil/catalogue.py app/coordinator/virgil/obstacles.py
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: install
 	$(BIN)/python bench/fleet_load.py
