@@ -208,8 +208,13 @@ def test_courier_goal_on_a_real_office_map(datasets):
     (sx, sy), (gx, gy) = space.cells_to_world(np.array([a[0], b[0]]), np.array([a[1], b[1]]))
     core.on_scan(scan((float(sx), float(sy), 0.0), map_id="g4s_office"), 0.0)
     core.on_goal(goal(float(gx), float(gy), planner="courier"), 0.0)
-    out = core.tick(0.2)
-    p = out.paths[0]
+    # the navigator retries every loop: an active path within three (a random pair of the office's cells may
+    # need the way through a one-cell gap, and OMPL's sampler is seeded once per process, so what ran before
+    # in the same process decides the first try)
+    for k in range(3):
+        p = core.tick(0.2 * (k + 1)).paths[0]
+        if p.status == "active":
+            break
     assert p.status == "active" and p.planner == "courier_dynamic"
     assert space.path_valid(np.array(p.waypoints_xy_m))
 
