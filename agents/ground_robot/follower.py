@@ -40,7 +40,7 @@ from agents.ground_robot.control import (
     pfmpepc_plan,
     vfh_plan,
 )
-from agents.ground_robot.control.passing import Passing, lane_offset
+from agents.ground_robot.control.passing import Passing, clear_speed, lane_offset
 from agents.ground_robot.waypoints import FollowerLimits, follow
 
 __all__ = [
@@ -287,9 +287,17 @@ class PathNavigator:
         if off is None:
             return None
         gth = pth
+        ps = prm.passing
+        # how far the robot is from its lane (+ right of it): a sideways step first while far
+        miss = (pose[0] - px) * math.sin(pth) - (pose[1] - py) * math.cos(pth) - off
+        if ps.step_m is not None and abs(miss) > ps.step_off_m and ps.step_m < ps.lookahead_m:
+            gx, gy = px + ps.step_m * math.cos(pth), py + ps.step_m * math.sin(pth)
         gx, gy = gx + off * math.sin(gth), gy - off * math.cos(gth)
-        lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, prm.passing.speed_mps))
+        lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, ps.speed_mps))
         v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, lim)
+        if ps.guard_s is not None:
+            v_cmd = clear_speed(pose, v_cmd, w_cmd, prm.robot_radius_m, p_near, v_near, prm.person_radius_m,
+                                ps.guard_s, ps.guard_margin_m)
         self.passing = True
         self._turning = False
         self._warm = None

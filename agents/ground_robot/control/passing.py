@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Passing", "lane_offset"]
+__all__ = ["Passing", "clear_speed", "lane_offset"]
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,15 @@ class Passing:
     """Scan points this close to a walking person, or to where they walked in the last ``trail_s`` (the
     scan memory), are that person's body, not a wall."""
     trail_s: float = 1.0
+    step_m: float | None = 0.35
+    """Local goal distance while the robot is more than ``step_off_m`` off its lane (a steeper approach: a
+    sideways step first, the lane reached before the meeting); None: always ``lookahead_m``."""
+    step_off_m: float = 0.1
+    guard_s: float | None = None
+    """Time-to-collision guard on the pass's command (:func:`clear_speed`): over this horizon the robot's
+    arc and each person's constant-velocity prediction must stay ``guard_margin_m`` apart beyond contact
+    (robot radius + person radius); None: no guard (the velocity manager's safety stop alone)."""
+    guard_margin_m: float = 0.1
 
     def __post_init__(self) -> None:
         if not (self.range_m > 0.0 and self.narrow_m > 0.0 and self.probe_m > 0.0 and self.speed_mps > 0.0):
@@ -106,8 +115,9 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
         return None
     q = np.asarray(obstacle_points_xy_m, dtype=float).reshape(-1, 2)
     walking = speed >= params.min_speed_mps
-    if q.shape[0] and walking.any():  # distance of each point to each walker's trail segment
-        a, b = p[walking], p[walking] - params.trail_s * u[walking]
+    if q.shape[0]:  # distance of each point to each person (a standing one too) and each walker's trail
+        trail = np.where(walking[:, None], params.trail_s * u, 0.0)
+        a, b = p, p - trail
         ab = b - a
         t = np.clip(((q[:, None, :] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12),
                     0.0, 1.0)
@@ -128,3 +138,45 @@ def lane_offset(proj_xy_m: Any, heading_rad: float, robot_radius_m: float, obsta
         side = -1.0 if float((p[i] - rob) @ right) > params.tie_m else 1.0
     clear = clear_r if side > 0 else clear_l
     return side * min(max(clear - robot_radius_m - params.wall_margin_m, 0.0), params.max_offset_m)
+
+
+def clear_speed(pose: Any, v_mps: float, w_radps: float, robot_radius_m: float, people_xy_m: Any,
+                people_vel_mps: Any, person_radius_m: float, horizon_s: float, margin_m: float,
+                dt_s: float = 0.1, scales: tuple[float, ...] = (1.0, 0.5, 0.0)) -> float:
+    """The forward speed of the command ``(v_mps, w_radps)`` that keeps clear of people: the largest of
+    ``scales`` times ``v_mps`` whose arc (constant command from ``pose`` = (x, y, theta)) stays
+    ``robot_radius + person_radius + margin`` from every person's constant-velocity prediction over
+    ``horizon_s``; people whose predicted distance does not fall below the present one (moving away,
+    alongside at a steady distance) are left out. 0 when none of them is clear (a person who reacts
+    then steps aside).
+
+    Examples
+    --------
+    A person 1.5 m ahead walking at the robot at 1 m/s; a person 1.5 m ahead and 1 m to the side:
+
+    >>> clear_speed((0.0, 0.0, 0.0), 0.3, 0.0, 0.25, [[1.5, 0.0]], [[-1.0, 0.0]], 0.25, 1.0, 0.1)
+    0.0
+    >>> clear_speed((0.0, 0.0, 0.0), 0.3, 0.0, 0.25, [[1.5, 1.0]], [[-1.0, 0.0]], 0.25, 1.0, 0.1)
+    0.3
+    """
+    p = np.asarray(people_xy_m, dtype=float).reshape(-1, 2)
+    if p.shape[0] == 0 or v_mps <= 0.0:
+        return v_mps
+    u = np.asarray(people_vel_mps, dtype=float).reshape(-1, 2)
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    steps = max(1, math.ceil(horizon_s / dt_s - 1e-9))
+    t = np.arange(1, steps + 1, dtype=float) * dt_s
+    ahead = p[:, None, :] + u[:, None, :] * t[None, :, None]  # (P, K, 2)
+    now = np.hypot(p[:, 0] - x, p[:, 1] - y)
+    reach = robot_radius_m + person_radius_m + margin_m
+    for k in scales:
+        v = k * v_mps
+        if abs(w_radps) > 1e-9:
+            hx = x + v / w_radps * (np.sin(th + w_radps * t) - math.sin(th))
+            hy = y - v / w_radps * (np.cos(th + w_radps * t) - math.cos(th))
+        else:
+            hx, hy = x + v * t * math.cos(th), y + v * t * math.sin(th)
+        d = np.hypot(ahead[..., 0] - hx[None], ahead[..., 1] - hy[None]).min(axis=1)
+        if not ((d < reach) & (d < now)).any():
+            return v
+    return 0.0

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.ground_robot.control.passing import Passing, lane_offset
+from agents.ground_robot.control.passing import Passing, clear_speed, lane_offset
 from agents.ground_robot.follower import LocalPlannerKind, NavigationParams, PathNavigator
 
 
@@ -100,7 +100,7 @@ def _corridor_nav(**kw: object) -> PathNavigator:
 
 
 def test_navigator_drives_the_lane_at_the_passing_speed() -> None:
-    nav = _corridor_nav(passing=Passing())
+    nav = _corridor_nav(passing=Passing(step_m=None))
     s = nav.step((0.0, 0.0, 0.0), (0.3, 0.0), *ONCOMING)
     assert nav.passing
     assert s.local_goal is not None
@@ -135,3 +135,49 @@ def test_partial_path_cut_by_a_walking_person_follows_the_last_complete_path() -
             assert s.local_goal == pytest.approx((1.0, 0.0, 0.0)) and s.command[0] > 0.0
         else:  # a standing person: the cut is real, wait at the end of the partial path
             assert s.local_goal is None and s.command == (0.0, 0.0)
+
+
+def test_a_standing_persons_body_is_not_a_wall() -> None:
+    # a person standing 0.3 m right of the path 0.6 m ahead, scan points on their body: the lane is still
+    # measured from the wall (0.45), not from the person (that would be hypot(0.6, 0.05) - 0.45 = 0.15)
+    walls = corridor(0.9)
+    body = np.array([[0.6, -0.05], [0.7, -0.1]])
+    people, vel = [[3.0, 0.1], [0.6, -0.35]], [[-1.2, 0.0], [0.0, 0.0]]
+    off = lane_offset((0.0, 0.0), 0.0, 0.25, np.concatenate([walls, body]), people, vel, Passing())
+    assert off == pytest.approx(0.45)
+
+
+def test_navigator_steps_sideways_first_while_off_its_lane() -> None:
+    # in the middle, 0.45 m off the lane: the local goal is step_m (0.35) ahead on the lane, not 0.7 m
+    nav = _corridor_nav(passing=Passing())
+    s = nav.step((0.0, 0.0, 0.0), (0.3, 0.0), *ONCOMING)
+    assert nav.passing and s.local_goal == pytest.approx((0.35, -0.45, 0.0), abs=1e-9)
+    # within step_off_m (0.1) of the lane: the pass's look-ahead (0.7 m) again
+    nav = _corridor_nav(passing=Passing())
+    s = nav.step((0.0, -0.38, 0.0), (0.3, 0.0), *ONCOMING)
+    assert nav.passing and s.local_goal == pytest.approx((0.7, -0.45, 0.0), abs=1e-9)
+
+
+def test_clear_speed_slows_or_stops_for_a_predicted_contact() -> None:
+    pose = (0.0, 0.0, 0.0)
+    # reach 0.25 + 0.25 + 0.1 = 0.6; a person 1.5 m ahead walking at the robot at 1 m/s: stop
+    assert clear_speed(pose, 0.3, 0.0, 0.25, [[1.5, 0.0]], [[-1.0, 0.0]], 0.25, 1.0, 0.1) == 0.0
+    # standing 0.95 m ahead: at 0.4 m/s 0.55 m left after 1 s (< 0.6), at 0.2 m/s 0.75 m: half speed
+    v = clear_speed(pose, 0.4, 0.0, 0.25, [[0.95, 0.0]], [[0.0, 0.0]], 0.25, 1.0, 0.1)
+    assert v == pytest.approx(0.2)
+    # 1 m to the side walking past, or alongside 0.55 m away at the robot's speed (not closing): unchanged
+    assert clear_speed(pose, 0.3, 0.0, 0.25, [[1.5, 1.0]], [[-1.0, 0.0]], 0.25, 1.0, 0.1) == 0.3
+    assert clear_speed(pose, 0.3, 0.0, 0.25, [[0.0, 0.55]], [[0.3, 0.0]], 0.25, 1.0, 0.1) == 0.3
+    # nobody, or not moving forward: unchanged
+    assert clear_speed(pose, 0.3, 0.2, 0.25, np.zeros((0, 2)), np.zeros((0, 2)), 0.25, 1.0, 0.1) == 0.3
+    assert clear_speed(pose, 0.0, 0.5, 0.25, [[0.6, 0.0]], [[-1.0, 0.0]], 0.25, 1.0, 0.1) == 0.0
+
+
+def test_navigator_guard_stops_the_pass_for_a_person_straight_ahead() -> None:
+    # opt-in (guard_s): the person walking at the robot 1.5 m ahead on its lane line stops the pass
+    nav = _corridor_nav(passing=Passing(step_m=None, guard_s=1.0))
+    s = nav.step((0.0, -0.45, 0.0), (0.3, 0.0), [[1.5, -0.45]], [[-1.0, 0.0]])
+    assert nav.passing and s.command[0] == 0.0
+    nav = _corridor_nav(passing=Passing(step_m=None))
+    s = nav.step((0.0, -0.45, 0.0), (0.3, 0.0), [[1.5, -0.45]], [[-1.0, 0.0]])
+    assert nav.passing and s.command[0] > 0.1
