@@ -294,7 +294,11 @@ class PathNavigator:
             gx, gy = px + ps.step_m * math.cos(pth), py + ps.step_m * math.sin(pth)
         gx, gy = gx + off * math.sin(gth), gy - off * math.cos(gth)
         lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, ps.speed_mps))
-        v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, lim)
+        # the lane's goal is not one to arrive at: aimed at from at least 0.8 m (the follower's slow-down)
+        dx, dy = gx - pose[0], gy - pose[1]
+        k = 0.8 / max(math.hypot(dx, dy), 1e-9) if ps.no_slowdown else 1.0
+        k = max(k, 1.0)
+        v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], pose[0] + k * dx, pose[1] + k * dy, lim)
         if ps.guard_s is not None:
             v_cmd = clear_speed(pose, v_cmd, w_cmd, prm.robot_radius_m, p_near, v_near, prm.person_radius_m,
                                 ps.guard_s, ps.guard_margin_m)

@@ -50,6 +50,9 @@ class Passing:
     """Local goal distance while the robot is more than ``step_off_m`` off its lane (a steeper approach: a
     sideways step first, the lane reached before the meeting); None: always ``lookahead_m``."""
     step_off_m: float = 0.1
+    no_slowdown: bool = True
+    """Drive to the lane's goal without the waypoint follower's slow-down near a goal (it is aimed at from
+    at least 0.8 m along the same bearing): with the goal 0.35-0.7 m ahead the follower halved the speed."""
     guard_s: float | None = None
     """Time-to-collision guard on the pass's command (:func:`clear_speed`): over this horizon the robot's
     arc and each person's constant-velocity prediction must stay ``guard_margin_m`` apart beyond contact

@@ -152,6 +152,12 @@ def test_navigator_steps_sideways_first_while_off_its_lane() -> None:
     nav = _corridor_nav(passing=Passing())
     s = nav.step((0.0, 0.0, 0.0), (0.3, 0.0), *ONCOMING)
     assert nav.passing and s.local_goal == pytest.approx((0.35, -0.45, 0.0), abs=1e-9)
+    # driven at the pass's speed without the follower's slow-down near a goal (0.57 m < 0.8 m away)
+    err = math.atan2(-0.45, 0.35)
+    assert s.command[0] == pytest.approx(0.3 * math.cos(err) ** 2)
+    assert s.command[1] == pytest.approx(-0.5)
+    slow = _corridor_nav(passing=Passing(no_slowdown=False)).step((0.0, 0.0, 0.0), (0.3, 0.0), *ONCOMING)
+    assert slow.command[0] == pytest.approx(0.3 * math.cos(err) ** 2 * math.hypot(0.35, 0.45) / 0.8)
     # within step_off_m (0.1) of the lane: the pass's look-ahead (0.7 m) again
     nav = _corridor_nav(passing=Passing())
     s = nav.step((0.0, -0.38, 0.0), (0.3, 0.0), *ONCOMING)
