@@ -39,7 +39,7 @@ class Passing:
     wall_margin_m: float = 0.2
     max_offset_m: float = 1.0
     tie_m: float = 0.1
-    speed_mps: float = 0.3
+    speed_mps: float = 0.4
     lookahead_m: float = 0.7
     """Local goal distance while passing (shorter than the navigator's: the robot reaches its lane sooner)."""
     person_clear_m: float = 0.45

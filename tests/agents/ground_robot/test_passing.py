@@ -107,10 +107,10 @@ def test_navigator_drives_the_lane_at_the_passing_speed() -> None:
     gx, gy, gth = s.local_goal
     assert (gx, gy, gth) == pytest.approx((0.7, -0.45, 0.0), abs=1e-9)  # 0.7 m ahead, 0.45 m right
     v, w = s.command
-    # the follower towards (0.7, -0.45): heading error atan2(-0.45, 0.7), v = 0.3 cos^2(err) (dist < 0.8)
+    # the follower towards (0.7, -0.45): heading error atan2(-0.45, 0.7), v = 0.4 cos^2(err)
     err = math.atan2(-0.45, 0.7)
     assert w == pytest.approx(max(-0.5, 1.5 * err))
-    assert v == pytest.approx(0.3 * math.cos(err) ** 2 * min(1.0, math.hypot(0.7, 0.45) / 0.8))
+    assert v == pytest.approx(0.4 * math.cos(err) ** 2 * min(1.0, math.hypot(0.7, 0.45) / 0.8))
     # nobody: the local planner (PF-MPEPC) again, its local goal on the path
     s = nav.step((0.0, 0.0, 0.0), (0.3, 0.0), np.zeros((0, 2)), np.zeros((0, 2)))
     assert not nav.passing
@@ -154,10 +154,10 @@ def test_navigator_steps_sideways_first_while_off_its_lane() -> None:
     assert nav.passing and s.local_goal == pytest.approx((0.35, -0.45, 0.0), abs=1e-9)
     # driven at the pass's speed without the follower's slow-down near a goal (0.57 m < 0.8 m away)
     err = math.atan2(-0.45, 0.35)
-    assert s.command[0] == pytest.approx(0.3 * math.cos(err) ** 2)
+    assert s.command[0] == pytest.approx(0.4 * math.cos(err) ** 2)
     assert s.command[1] == pytest.approx(-0.5)
     slow = _corridor_nav(passing=Passing(no_slowdown=False)).step((0.0, 0.0, 0.0), (0.3, 0.0), *ONCOMING)
-    assert slow.command[0] == pytest.approx(0.3 * math.cos(err) ** 2 * math.hypot(0.35, 0.45) / 0.8)
+    assert slow.command[0] == pytest.approx(0.4 * math.cos(err) ** 2 * math.hypot(0.35, 0.45) / 0.8)
     # within step_off_m (0.1) of the lane: the pass's look-ahead (0.7 m) again
     nav = _corridor_nav(passing=Passing())
     s = nav.step((0.0, -0.38, 0.0), (0.3, 0.0), *ONCOMING)
