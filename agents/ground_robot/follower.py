@@ -40,7 +40,7 @@ from agents.ground_robot.control import (
     pfmpepc_plan,
     vfh_plan,
 )
-from agents.ground_robot.control.passing import Passing, lane_offset
+from agents.ground_robot.control.passing import Passing, clear_speed, lane_offset
 from agents.ground_robot.waypoints import FollowerLimits, follow
 
 __all__ = [
@@ -287,9 +287,21 @@ class PathNavigator:
         if off is None:
             return None
         gth = pth
+        ps = prm.passing
+        # how far the robot is from its lane (+ right of it): a sideways step first while far
+        miss = (pose[0] - px) * math.sin(pth) - (pose[1] - py) * math.cos(pth) - off
+        if ps.step_m is not None and abs(miss) > ps.step_off_m and ps.step_m < ps.lookahead_m:
+            gx, gy = px + ps.step_m * math.cos(pth), py + ps.step_m * math.sin(pth)
         gx, gy = gx + off * math.sin(gth), gy - off * math.cos(gth)
-        lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, prm.passing.speed_mps))
-        v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], gx, gy, lim)
+        lim = replace(prm.follower, v_max_mps=min(prm.follower.v_max_mps, ps.speed_mps))
+        # the lane's goal is not one to arrive at: aimed at from at least 0.8 m (the follower's slow-down)
+        dx, dy = gx - pose[0], gy - pose[1]
+        k = 0.8 / max(math.hypot(dx, dy), 1e-9) if ps.no_slowdown else 1.0
+        k = max(k, 1.0)
+        v_cmd, w_cmd, _ = follow(pose[0], pose[1], pose[2], pose[0] + k * dx, pose[1] + k * dy, lim)
+        if ps.guard_s is not None:
+            v_cmd = clear_speed(pose, v_cmd, w_cmd, prm.robot_radius_m, p_near, v_near, prm.person_radius_m,
+                                ps.guard_s, ps.guard_margin_m)
         self.passing = True
         self._turning = False
         self._warm = None
