@@ -264,7 +264,15 @@ def _turn_to(system: System, target: float) -> dict:
 
 def test_teleoperation_in_reverse_toward_a_wall_stops_before_it(museum):
     """The laser sees 270 deg: straight behind, the agent's static map (from the localised pose) stops it."""
+    # from the most open stop: the test before leaves the robot stopped in front of a wall, and a wall beside
+    # it (in the rear half-plane the velocity manager watches when reversing) would stop it at once
+    stops = museum.http.get("/api/v1/virgil/stops").json()["stops"]
+    open_stop = max(stops, key=lambda st: _clearance_m(st["x_m"], st["y_m"]))
+    r = museum.http.post(f"/api/v1/virgil/sessions/{ROBOT}/goal", json={"stop_id": open_stop["stop_id"]})
+    assert r.status_code == 200, r.text
+    wait_until(lambda: _session(museum)["goal"]["status"] == "reached", 60, 0.2, "the most open stop reached")
     tel = _telemetry(museum)
+    assert _clearance_m(tel["x_m"], tel["y_m"]) > 0.6, "the robot starts in the open"
 
     def wall_within_m(h: float) -> float:  # distance to the first wall along heading h (inf: none in 6 m)
         return next((d for d in np.arange(0.0, 6.0, 0.05)
