@@ -3,9 +3,11 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml setup.py | cksum | cut -d' ' -f1)
-# pytest processes (pytest-xdist, one test file per process at a time): most of the suite's time is real
-# systems running in real time (robots driving, drones flying), which two processes overlap
-TEST_WORKERS ?= 2
+# pytest processes (pytest-xdist, one test file per process at a time). Most of the suite's time is real
+# systems running in real time (robots driving, drones flying): `make test TEST_WORKERS=2` overlaps two and
+# takes ~22 min instead of ~36, but on 2 cores two real systems at once still miss a time-out now and then
+# (2 of 1874 in the last clean-clone run), so one process is the default.
+TEST_WORKERS ?= 1
 
 .PHONY: up test install lint browser clean bench
 
